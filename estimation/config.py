@@ -1,0 +1,176 @@
+"""Configuration of the slip predictor (section ``[estimator]``).
+
+The defaults reproduce the paper (Hashlamon et al. 2015): two independent axes x and y in the
+foot frame, estimates in newtons, slip detected by the foot accelerometer against Tr.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from slipwalk.config import config_section, setting
+from slipwalk.errors import FieldError
+
+__all__ = ["EstimatorConfig", "FrictionPrior", "LogColumns", "LogConfig"]
+
+Axes = Literal["xy", "norm"]
+Domain = Literal["force", "coefficient"]
+Detector = Literal["accelerometer", "sole_force"]
+
+
+@config_section
+class FrictionPrior:
+    """Initial values of Step 1 (section 5.2) and the safety margin of Eq. 51.
+
+    The unit is newtons in the force domain and 1 (a friction coefficient) in the coefficient
+    domain: ``[estimator.force]`` and ``[estimator.coefficient]`` hold one each.
+
+    With ``static >= coulomb`` (the default) the prior is a floor: until the first slip,
+    F_c is the larger of the prior and the largest force carried so far, a lower
+    bound of the true friction. With ``static = 0`` it starts from the first sample instead.
+    """
+
+    coulomb: float = setting(
+        20.0, unit="N or 1", doc="initial Coulomb estimate F_c(0) (Step 1)", ge=0.0
+    )
+    static: float = setting(
+        20.0, unit="N or 1", doc="initial static estimate F_s(0) (Eq. 54)", ge=0.0
+    )
+    stribeck: float = setting(
+        0.0, unit="N or 1", doc="initial Stribeck estimate F_st(0) (Eq. 60)", ge=0.0
+    )
+    margin: float = setting(
+        5.0, unit="N or 1", doc="safety margin F_ms: F_suf = F_c - F_ms (Eqs. 57, 61)", ge=0.0
+    )
+
+    def _check(self) -> None:
+        if self.margin > self.coulomb:
+            raise FieldError(
+                "margin",
+                self.margin,
+                f"a number <= coulomb = {self.coulomb:g}, the initial estimate it is "
+                "subtracted from (F_suf = F_c - F_ms >= 0, Eq. 57)",
+            )
+
+
+@config_section
+class EstimatorConfig:
+    """Friction estimator and slip predictor, per foot (sections 4.1, 4.2 and 5)."""
+
+    axes: Axes = setting(
+        "xy",
+        unit="-",
+        doc='"xy": two independent estimators on x and y (paper); "norm": one on |F_t| (cone)',
+    )
+    domain: Domain = setting(
+        "force",
+        unit="-",
+        doc='"force": estimates in N (paper); "coefficient": divided by F_N, estimates mu',
+    )
+    detector: Detector = setting(
+        "accelerometer",
+        unit="-",
+        doc='slip detector of Step 3: "accelerometer" (sec. 4.1) or "sole_force" (sec. 4.2)',
+    )
+    contact_threshold: float = setting(
+        30.0, unit="N", doc="normal force above which the foot is in contact (Step 2)", gt=0.0
+    )
+    foot_mass: float = setting(
+        2.0, unit="kg", doc="foot mass m_f below the ankle sensor (Eqs. 4-5)", gt=0.0
+    )
+    accel_threshold: float = setting(
+        0.9,
+        unit="m/s^2",
+        doc="Tr: slip detected when |foot acceleration - bias| >= Tr (sec. 4.1)",
+        gt=0.0,
+    )
+    accel_bias: tuple[float, float] = setting(
+        (0.0, 0.0),
+        unit="m/s^2",
+        doc="accelerometer reading (x, y) of a still foot, removed before the Tr test",
+    )
+    sole_force_threshold: float = setting(
+        2.0,
+        unit="N",
+        doc="sole_force detector: slip when |F_t - F_f,measured| >= this (Eq. 3)",
+        gt=0.0,
+    )
+    min_normal_force: float = setting(
+        -300.0,
+        unit="N",
+        doc="a normal force below this is a sensor fault: the sample is invalid",
+        lt=0.0,
+    )
+    force: FrictionPrior = setting(
+        default_factory=FrictionPrior,
+        unit="N",
+        doc="initial values and margin in the force domain",
+    )
+    coefficient: FrictionPrior = setting(
+        default_factory=lambda: FrictionPrior(coulomb=0.1, static=0.1, stribeck=0.0, margin=0.03),
+        unit="1",
+        doc="initial values and margin in the coefficient domain",
+    )
+
+    @property
+    def prior(self) -> FrictionPrior:
+        """The prior of the active domain."""
+        return self.force if self.domain == "force" else self.coefficient
+
+
+@config_section
+class LogColumns:
+    """Names of the log's columns for each known signal (``[log.columns]``).
+
+    The defaults are the names themselves; a robot's log with other names maps them here,
+    for example ``fx = "Fx_right"``.
+    """
+
+    t: str = setting("t", unit="s", doc="time column")
+    fx: str = setting("fx", unit="N", doc="tangential force on the foot, foot x")
+    fy: str = setting("fy", unit="N", doc="tangential force on the foot, foot y")
+    fz: str = setting("fz", unit="N", doc="normal load on the foot, > 0 when loaded")
+    ax: str = setting("ax", unit="m/s^2", doc="foot accelerometer, foot x")
+    ay: str = setting("ay", unit="m/s^2", doc="foot accelerometer, foot y")
+    az: str = setting("az", unit="m/s^2", doc="foot accelerometer, foot z (optional)")
+    ffx: str = setting("ffx", unit="N", doc="sole friction force, foot x (section 4.2, optional)")
+    ffy: str = setting("ffy", unit="N", doc="sole friction force, foot y (section 4.2, optional)")
+    label: str = setting("label", unit="-", doc="ground-truth state per sample (optional)")
+
+
+@config_section
+class LogConfig:
+    """How a recorded log maps onto the estimator's inputs (``[log]``).
+
+    The estimator's convention is the paper's: ``fx, fy`` is the tangential force applied
+    to the foot through the ankle and ``ax, ay`` the foot's acceleration, on the same axes,
+    so that ``F_t - m_f * a`` is the friction force (Eq. 5); ``fz`` is the normal load,
+    positive when the foot is loaded. A sensor that reports the foot's reaction on the leg
+    maps with ``force_sign = [-1, -1, 1]``.
+    """
+
+    columns: LogColumns = setting(
+        default_factory=LogColumns, unit="-", doc="column name of each signal"
+    )
+    rate: float = setting(
+        0.0, unit="Hz", doc="sample rate of a log without a t column (0: use the t column)", ge=0.0
+    )
+    time_scale: float = setting(1.0, unit="s per unit", doc="multiplies the t column", gt=0.0)
+    force_scale: float = setting(
+        1.0, unit="N per unit", doc="multiplies fx, fy, fz, ffx, ffy", gt=0.0
+    )
+    accel_scale: float = setting(
+        1.0, unit="m/s^2 per unit", doc="multiplies ax, ay, az (9.80665 for a log in g)", gt=0.0
+    )
+    force_sign: tuple[float, float, float] = setting(
+        (1.0, 1.0, 1.0), unit="1", doc="sign applied to fx, fy, fz (and ffx, ffy for x, y)"
+    )
+    accel_sign: tuple[float, float, float] = setting(
+        (1.0, 1.0, 1.0), unit="1", doc="sign applied to ax, ay, az"
+    )
+
+    def _check(self) -> None:
+        for name in ("force_sign", "accel_sign"):
+            values = getattr(self, name)
+            if any(v not in (-1.0, 1.0) for v in values):
+                raise FieldError(name, list(values), "three signs, each 1 or -1")

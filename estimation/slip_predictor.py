@@ -1,0 +1,307 @@
+r"""Slip detection and prediction for one foot (paper, sections 4.1, 4.2 and 5).
+
+Per sample k, :meth:`FootSlipPredictor.update`:
+
+1. checks the sample (finite values, a plausible normal force); a bad sample is counted, the
+   state is held and nothing is updated;
+2. Step 2: contact is :math:`F_N \ge` ``contact_threshold``; out of contact the estimates
+   hold (Eq. 52) and the state is ``no_slip``;
+3. Step 3, per axis: the detector of section 4.1 fires when
+   :math:`|\ddot p - \text{bias}| \ge T_r`, and the friction force is
+   :math:`F_f = F_t - m_f \ddot p` (Eqs. 4-5); or, with ``detector = "sole_force"``
+   (section 4.2), it fires when :math:`|F_t - F_f| \ge` ``sole_force_threshold`` with the
+   sole's measured friction force :math:`F_f` (Eq. 3);
+4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
+   slip is ``slipping``; the foot's state is the worst of its axes;
+5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
+   (Eqs. 53-57).
+
+``axes = "xy"`` runs the paper's two independent estimators on the x and y components (foot
+frame); ``axes = "norm"`` runs one on the tangential magnitude, which turns the two boxes into
+a cone. ``domain = "coefficient"`` divides the tangential and friction forces by the normal
+force, so that the estimates are coefficients that survive the load moving between feet.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from estimation.config import EstimatorConfig
+from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
+
+__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
+
+_isfinite = math.isfinite
+_sqrt = math.sqrt
+_NO_SLIP = int(SlipState.NO_SLIP)
+
+
+class FootSlipPredictor:
+    """The slip predictor of one foot, updated once per sample (cheap enough for 1 kHz).
+
+    Attributes:
+        config: The estimator configuration.
+        axis_names: ``("x", "y")`` or ``("norm",)``.
+        axes: One :class:`AxisFrictionEstimator` per axis.
+        contact: The last valid sample was in contact.
+        slip_detected: Step 3's detector fired on some axis at the last valid sample.
+        state: Foot state (:class:`SlipState` value) at the last valid sample.
+        axis_states: State per axis.
+        valid: The last sample was valid.
+        invalid_count: Number of invalid samples so far.
+        samples: Number of samples so far (valid or not).
+    """
+
+    __slots__ = (
+        "_bias_x",
+        "_bias_y",
+        "_coefficient",
+        "_detector_accel",
+        "_fz_min",
+        "_m_f",
+        "_norm",
+        "_thr_contact",
+        "_thr_force",
+        "_tr",
+        "axes",
+        "axis_names",
+        "axis_states",
+        "config",
+        "contact",
+        "invalid_count",
+        "samples",
+        "slip_detected",
+        "state",
+        "valid",
+    )
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        self._norm = config.axes == "norm"
+        self.axis_names: tuple[str, ...] = ("norm",) if self._norm else ("x", "y")
+        self._coefficient = config.domain == "coefficient"
+        self._detector_accel = config.detector == "accelerometer"
+        self._m_f = config.foot_mass
+        self._tr = config.accel_threshold
+        self._bias_x, self._bias_y = config.accel_bias
+        self._thr_force = config.sole_force_threshold
+        self._thr_contact = config.contact_threshold
+        self._fz_min = config.min_normal_force
+        self.axes = tuple(AxisFrictionEstimator(config.prior) for _ in self.axis_names)
+        self.axis_states = [_NO_SLIP] * len(self.axis_names)
+        self.contact = False
+        self.slip_detected = False
+        self.state = _NO_SLIP
+        self.valid = True
+        self.invalid_count = 0
+        self.samples = 0
+
+    def reset(self) -> None:
+        """Back to the initial estimates (Step 1) and zero counters."""
+        self.__init__(self.config)  # type: ignore[misc]
+
+    @property
+    def needs_sole_force(self) -> bool:
+        """True when the detector needs the sole's measured friction force (section 4.2)."""
+        return not self._detector_accel
+
+    def update(
+        self,
+        fx: float,
+        fy: float,
+        fz: float,
+        ax: float,
+        ay: float,
+        ffx: float = math.nan,
+        ffy: float = math.nan,
+    ) -> int:
+        """Process one sample and return the foot's state (a :class:`SlipState` value).
+
+        Args:
+            fx, fy, fz: Force on the foot in the foot frame (N), ``fz > 0`` when loaded.
+            ax, ay: Foot accelerometer, x and y, in the foot frame (m/s^2).
+            ffx, ffy: Sole friction force in the foot frame (N); needed only by the
+                ``sole_force`` detector.
+        """
+        self.samples += 1
+        accel = self._detector_accel
+        try:
+            ok = (
+                _isfinite(fx)
+                and _isfinite(fy)
+                and _isfinite(fz)
+                and fz >= self._fz_min
+                and (
+                    (_isfinite(ax) and _isfinite(ay))
+                    if accel
+                    else (_isfinite(ffx) and _isfinite(ffy))
+                )
+            )
+        except TypeError:  # None or a non-number: a missing field
+            ok = False
+        if not ok:
+            self.valid = False
+            self.invalid_count += 1
+            return self.state
+        self.valid = True
+        if fz < self._thr_contact:
+            # Step 2 / Eq. 52: out of contact, the estimates hold.
+            self.contact = False
+            self.slip_detected = False
+            self.state = _NO_SLIP
+            states = self.axis_states
+            for i in range(len(states)):
+                states[i] = _NO_SLIP
+            return _NO_SLIP
+        self.contact = True
+        m_f = self._m_f
+        if accel:
+            ax = ax - self._bias_x
+            ay = ay - self._bias_y
+            # Eq. 5: the friction force is the ankle force minus the foot's inertia.
+            ffx = fx - m_f * ax
+            ffy = fy - m_f * ay
+        t: tuple[float, ...]
+        f: tuple[float, ...]
+        detected: tuple[bool, ...]
+        if self._norm:
+            t = (_sqrt(fx * fx + fy * fy),)
+            f = (_sqrt(ffx * ffx + ffy * ffy),)
+            if accel:
+                detected = (_sqrt(ax * ax + ay * ay) >= self._tr,)
+            else:
+                sx = fx - ffx
+                sy = fy - ffy
+                detected = (_sqrt(sx * sx + sy * sy) >= self._thr_force,)
+        else:
+            t = (fx, fy)
+            f = (ffx, ffy)
+            if accel:
+                detected = (abs(ax) >= self._tr, abs(ay) >= self._tr)
+            else:
+                detected = (
+                    abs(fx - ffx) >= self._thr_force,
+                    abs(fy - ffy) >= self._thr_force,
+                )
+        scale = 1.0 / fz if self._coefficient else 1.0
+        worst = _NO_SLIP
+        any_detected = False
+        states = self.axis_states
+        for i, est in enumerate(self.axes):
+            f_t = t[i] * scale
+            det = detected[i]
+            s = classify(abs(f_t), est.f_c, est.f_suf, det)
+            states[i] = s
+            if s > worst:
+                worst = s
+            if det:
+                any_detected = True
+                est.update_slipping(f[i] * scale)
+            else:
+                est.update_sticking(f_t)
+        self.slip_detected = any_detected
+        self.state = worst
+        return worst
+
+
+@dataclass(frozen=True)
+class PredictionLog:
+    """Outputs of :func:`predict_batch`, one row per input sample.
+
+    Attributes:
+        axis_names: Names of the estimator axes (``("x", "y")`` or ``("norm",)``).
+        domain: ``"force"`` (estimates in N) or ``"coefficient"`` (unit 1).
+        valid, contact, slip_detected: Boolean arrays, shape (n,).
+        state: Foot state (:class:`SlipState` values), int8, shape (n,).
+        axis_state: State per axis, int8, shape (n, n_axes).
+        f_c, f_s, f_st, f_suf: Estimates after each sample, shape (n, n_axes).
+    """
+
+    axis_names: tuple[str, ...]
+    domain: str
+    valid: npt.NDArray[np.bool_]
+    contact: npt.NDArray[np.bool_]
+    slip_detected: npt.NDArray[np.bool_]
+    state: npt.NDArray[np.int8]
+    axis_state: npt.NDArray[np.int8]
+    f_c: npt.NDArray[np.float64]
+    f_s: npt.NDArray[np.float64]
+    f_st: npt.NDArray[np.float64]
+    f_suf: npt.NDArray[np.float64]
+
+    @property
+    def invalid_count(self) -> int:
+        """Number of invalid samples."""
+        return int(np.count_nonzero(~self.valid))
+
+
+def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike]) -> PredictionLog:
+    """Run :class:`FootSlipPredictor` over whole arrays (log replay).
+
+    Args:
+        config: The estimator configuration.
+        signals: ``fx, fy, fz`` (N) and ``ax, ay`` (m/s^2), and ``ffx, ffy`` (N) for the
+            ``sole_force`` detector; equal-length 1-D arrays.
+
+    Returns:
+        The per-sample outputs; bit-identical to calling ``update`` sample by sample.
+    """
+    predictor = FootSlipPredictor(config)
+    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy"]
+    cols = []
+    n = -1
+    for name in names:
+        if name in signals:
+            arr = np.asarray(signals[name], dtype=np.float64)
+            if arr.ndim != 1 or (n >= 0 and arr.shape[0] != n):
+                raise ValueError(f"signal {name!r} must be 1-D and as long as the others")
+            n = arr.shape[0]
+            cols.append(arr.tolist())
+        else:
+            cols.append(None)
+    if n < 0:
+        raise ValueError("no signals given")
+    for i in range(len(names)):
+        if cols[i] is None:
+            cols[i] = [math.nan] * n
+    n_axes = len(predictor.axis_names)
+    valid = np.empty(n, dtype=np.bool_)
+    contact = np.empty(n, dtype=np.bool_)
+    detected = np.empty(n, dtype=np.bool_)
+    state = np.empty(n, dtype=np.int8)
+    axis_state = np.empty((n, n_axes), dtype=np.int8)
+    out = np.empty((4, n, n_axes), dtype=np.float64)
+    update = predictor.update
+    axes = predictor.axes
+    states = predictor.axis_states
+    fx, fy, fz, ax, ay, ffx, ffy = cols
+    for k in range(n):
+        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k])
+        valid[k] = predictor.valid
+        contact[k] = predictor.contact
+        detected[k] = predictor.slip_detected
+        for i in range(n_axes):
+            e = axes[i]
+            out[0, k, i] = e.f_c
+            out[1, k, i] = e.f_s
+            out[2, k, i] = e.f_st
+            out[3, k, i] = e.f_suf
+            axis_state[k, i] = states[i]
+    return PredictionLog(
+        axis_names=predictor.axis_names,
+        domain=config.domain,
+        valid=valid,
+        contact=contact,
+        slip_detected=detected,
+        state=state,
+        axis_state=axis_state,
+        f_c=out[0],
+        f_s=out[1],
+        f_st=out[2],
+        f_suf=out[3],
+    )

@@ -1,0 +1,1 @@
+"""The subcommands of the ``slipwalk`` command line, one module each."""

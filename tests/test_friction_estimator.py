@@ -1,0 +1,382 @@
+"""The friction estimator and slip predictor (paper, Eqs. 3-5 and 51-62).
+
+* A slow, line-by-line transcription of section 5.2 (Steps 1-7) is compared sample by sample
+  with the fast implementation on seeded random signals.
+* Known answers: a synthetic foot under a generating friction law (static peak mu_s F_N,
+  Coulomb level mu_c F_N, Stribeck decay, sensor noise) against the estimates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from estimation.config import EstimatorConfig, FrictionPrior
+from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
+from estimation.slip_predictor import FootSlipPredictor, predict_batch
+from estimation.synthetic import SyntheticFoot, simulate_foot
+
+NO, TENDS, SLIP = (int(s) for s in SlipState)
+
+
+# ---------------------------------------------------------------------------------------------
+# Slow reference: the paper's steps written out literally, one sample, one axis.
+# ---------------------------------------------------------------------------------------------
+
+
+def reference_axis(samples, prior: FrictionPrior):
+    """Steps 1-7 of section 5.2 for one axis.
+
+    ``samples`` yields (in_contact, slipping, F_t, F_f) per sample k; returns per sample the
+    state of Eq. 51 (with section 6.2's rule) and (F_c, F_s, F_st, F_suf) after the update.
+    """
+    # Step 1
+    Fc_prev = prior.coulomb
+    Fs_prev = prior.static
+    Fst_prev = prior.stribeck
+    Fms = prior.margin
+    Fsuf_prev = max(Fc_prev - Fms, 0.0)
+    out = []
+    for in_contact, slipping, F_t, F_f_measured in samples:
+        # Step 2
+        if not in_contact:
+            Fc, Fs, Fst, Fsuf = Fc_prev, Fs_prev, Fst_prev, Fsuf_prev  # Eq. 52
+            state = NO
+        else:
+            # Eq. 51 and section 6.2 with the thresholds of k-1
+            if slipping:  # noqa: SIM114 - written as the paper states it
+                state = SLIP
+            elif abs(F_t) >= Fc_prev:
+                state = SLIP
+            elif Fsuf_prev < abs(F_t) < Fc_prev:
+                state = TENDS
+            else:
+                state = NO
+            # Step 3
+            if not slipping:
+                # Step 4
+                F_f = F_t  # Eq. 53
+                Fs = max(abs(F_f), abs(Fs_prev))  # Eq. 54
+                Fc = min(Fs, Fc_prev)  # Eq. 55
+                if abs(F_f) > Fc + Fst_prev:
+                    Fc = abs(abs(F_f) - Fst_prev)  # Eq. 56
+                Fst = Fst_prev
+                Fsuf = Fc - Fms  # Eq. 57
+                if Fsuf < 0:
+                    Fsuf = 0.0
+            else:
+                # Step 5
+                F_f = F_f_measured
+                Fc = min(abs(F_f), abs(Fc_prev))  # Eq. 58
+                Fs = Fs_prev  # Eq. 59
+                Fst = Fs_prev - Fc  # Eq. 60
+                if Fst < 0:
+                    Fst = 0.0
+                Fsuf = Fc - Fms  # Eq. 61
+                if Fsuf < 0:
+                    Fsuf = 0.0
+        out.append((state, Fc, Fs, Fst, Fsuf))
+        # Step 6 (Eq. 62), then Step 7: next sample
+        Fc_prev, Fs_prev, Fst_prev, Fsuf_prev = Fc, Fs, Fst, Fsuf
+    return out
+
+
+def reference_foot(cfg: EstimatorConfig, sig):
+    """The reference per axis, with the detector of section 4.1 (Eqs. 4-5) or 4.2 (Eq. 3)."""
+    n = len(sig["fx"])
+    in_contact = [sig["fz"][k] >= cfg.contact_threshold for k in range(n)]
+    per_axis = []
+    if cfg.axes == "xy":
+        axes = [("fx", "ax", "ffx", cfg.accel_bias[0]), ("fy", "ay", "ffy", cfg.accel_bias[1])]
+        for fk, ak, ffk, bias in axes:
+            rows = []
+            for k in range(n):
+                a = sig[ak][k] - bias
+                if cfg.detector == "accelerometer":
+                    slipping = abs(a) >= cfg.accel_threshold
+                    F_f = sig[fk][k] - cfg.foot_mass * a  # Eq. 5
+                else:
+                    F_f = sig[ffk][k]
+                    slipping = abs(sig[fk][k] - F_f) >= cfg.sole_force_threshold  # Eq. 3
+                scale = 1.0 / sig["fz"][k] if cfg.domain == "coefficient" else 1.0
+                rows.append((in_contact[k], slipping, sig[fk][k] * scale, F_f * scale))
+            per_axis.append(reference_axis(rows, cfg.prior))
+    else:
+        rows = []
+        for k in range(n):
+            ax = sig["ax"][k] - cfg.accel_bias[0]
+            ay = sig["ay"][k] - cfg.accel_bias[1]
+            fx, fy = sig["fx"][k], sig["fy"][k]
+            if cfg.detector == "accelerometer":
+                slipping = math.hypot(ax, ay) >= cfg.accel_threshold
+                ffx, ffy = fx - cfg.foot_mass * ax, fy - cfg.foot_mass * ay
+            else:
+                ffx, ffy = sig["ffx"][k], sig["ffy"][k]
+                slipping = math.hypot(fx - ffx, fy - ffy) >= cfg.sole_force_threshold
+            scale = 1.0 / sig["fz"][k] if cfg.domain == "coefficient" else 1.0
+            rows.append(
+                (in_contact[k], slipping, math.hypot(fx, fy) * scale, math.hypot(ffx, ffy) * scale)
+            )
+        per_axis.append(reference_axis(rows, cfg.prior))
+    return per_axis
+
+
+def random_signals(seed: int, n: int = 3000):
+    """Seeded signals that visit every branch: contact on/off, slips, large and small forces."""
+    rng = np.random.default_rng(seed)
+    fz = np.where(rng.random(n) < 0.15, rng.uniform(-20, 25, n), rng.uniform(25, 600, n))
+    # Piecewise-constant regimes so that maxima and minima persist for a while.
+    regime = np.repeat(rng.uniform(0.2, 3.0, n // 50 + 1), 50)[:n]
+    sig = {
+        "fx": rng.normal(0, 40, n) * regime,
+        "fy": rng.normal(0, 25, n) * regime,
+        "fz": fz,
+        "ax": rng.normal(0, 0.8, n) * (rng.random(n) < 0.3),
+        "ay": rng.normal(0, 0.8, n) * (rng.random(n) < 0.3),
+    }
+    sig["ffx"] = sig["fx"] - rng.normal(0, 3, n) * (rng.random(n) < 0.2)
+    sig["ffy"] = sig["fy"] - rng.normal(0, 3, n) * (rng.random(n) < 0.2)
+    return sig
+
+
+CONFIGS = {
+    "paper": EstimatorConfig(),
+    "paper_zero_prior": EstimatorConfig(
+        force=FrictionPrior(coulomb=30.0, static=0.0, stribeck=0.0, margin=5.0)
+    ),
+    "norm": EstimatorConfig(axes="norm"),
+    "coefficient": EstimatorConfig(domain="coefficient"),
+    "norm_coefficient": EstimatorConfig(axes="norm", domain="coefficient"),
+    "sole_force": EstimatorConfig(detector="sole_force"),
+    "norm_sole_bias": EstimatorConfig(axes="norm", detector="sole_force", accel_bias=(0.1, -0.2)),
+    "bias": EstimatorConfig(accel_bias=(0.3, -0.1), accel_threshold=0.5),
+}
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fast_matches_line_by_line_reference(name: str, seed: int) -> None:
+    cfg = CONFIGS[name]
+    sig = random_signals(seed)
+    fast = predict_batch(cfg, sig)
+    ref = reference_foot(cfg, sig)
+    # Every branch must have been visited, or the comparison proves little.
+    assert fast.slip_detected.any() and (~fast.contact).any()
+    assert {NO, TENDS, SLIP} <= set(fast.state.tolist())
+    for i, rows in enumerate(ref):
+        r = np.array(rows)
+        np.testing.assert_array_equal(fast.axis_state[:, i], r[:, 0].astype(int), err_msg=name)
+        # The same equations; only the rounding of the magnitude (sqrt vs hypot) differs.
+        for j, q in enumerate(("F_c", "F_s", "F_st", "F_suf")):
+            est = (fast.f_c, fast.f_s, fast.f_st, fast.f_suf)[j][:, i]
+            np.testing.assert_allclose(est, r[:, j + 1], rtol=1e-12, atol=1e-12, err_msg=q)
+    np.testing.assert_array_equal(fast.state, np.max(fast.axis_state, axis=1))
+
+
+def test_batch_equals_per_sample_update() -> None:
+    cfg = EstimatorConfig(axes="norm", domain="coefficient")
+    sig = random_signals(7, n=500)
+    batch = predict_batch(cfg, sig)
+    p = FootSlipPredictor(cfg)
+    for k in range(500):
+        s = p.update(sig["fx"][k], sig["fy"][k], sig["fz"][k], sig["ax"][k], sig["ay"][k])
+        assert s == batch.state[k]
+        assert p.axes[0].f_c == batch.f_c[k, 0]
+
+
+# ---------------------------------------------------------------------------------------------
+# Known answers on a synthetic foot
+# ---------------------------------------------------------------------------------------------
+
+
+def _stance_ids(labels: list[str]) -> np.ndarray:
+    ids = np.zeros(len(labels), dtype=int)
+    current = -1
+    previous = "swing"
+    for k, lab in enumerate(labels):
+        if lab != "swing" and previous == "swing":
+            current += 1
+        ids[k] = current if lab != "swing" else -1
+        previous = lab
+    return ids
+
+
+def test_force_domain_converges_to_generating_friction() -> None:
+    """Constant load: F_s -> mu_s F_N, F_c -> mu_c F_N, F_st -> their difference.
+
+    Tolerances: the readings carry 1 N of noise on the force and 0.05 m/s^2 on the 2 kg
+    foot's accelerometer, so F_f = F_t - m_f a has sigma ~ 1.005 N. F_s is a maximum and F_c a
+    minimum over a few hundred samples: each is biased by up to ~4 sigma. F_s also rises by
+    the force ramp during the few milliseconds between break-away and detection: the ankle
+    spring (2e4 N/m) and a 2 kg foot reach Tr within ~3 ms, at < 1.5 N/ms.
+    """
+    spec = SyntheticFoot(seed=3)
+    data = simulate_foot(spec)
+    cfg = EstimatorConfig()
+    log = predict_batch(cfg, data)
+    load = spec.normal_loads[0]
+    fs_true, fc_true = spec.mu_static * load, spec.mu_coulomb * load
+    sigma = math.hypot(spec.force_noise, spec.foot_mass * spec.accel_noise)
+    f_c, f_s, f_st = log.f_c[-1, 0], log.f_s[-1, 0], log.f_st[-1, 0]
+    assert fc_true - 5 * sigma <= f_c <= fc_true + 0.5, (f_c, fc_true)
+    assert fs_true - 0.5 <= f_s <= fs_true + 5 * sigma + 5.0, (f_s, fs_true)
+    assert abs(f_st - (fs_true - fc_true)) <= 10 * sigma + 5.0, (f_st, fs_true - fc_true)
+    # Before the first slip, F_c is a lower bound of the true Coulomb level (never above
+    # the static limit) and rises with the largest force carried.
+    labels = np.array(data["label"])
+    first_slip = int(np.argmax(labels == "slipping"))
+    assert np.all(log.f_c[:first_slip, 0] <= fs_true + 5 * sigma)
+
+
+def test_estimates_hold_during_swing() -> None:
+    """Eq. 52: out of contact nothing changes, however large the swing acceleration."""
+    data = simulate_foot(SyntheticFoot(seed=4, swing_accel=25.0))
+    log = predict_batch(EstimatorConfig(), data)
+    labels = np.array(data["label"])
+    swing = ~log.contact  # swing, and the lightly loaded ends of each stance
+    assert swing[labels == "swing"].all()
+    idx = np.flatnonzero(swing[1:] & swing[:-1]) + 1
+    for est in (log.f_c, log.f_s, log.f_st, log.f_suf):
+        np.testing.assert_array_equal(est[idx], est[idx - 1])
+    assert not log.slip_detected[swing].any()
+    assert np.all(log.state[swing] == NO)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_sufficient_and_stribeck_never_negative(name: str) -> None:
+    """Eqs. 57, 60, 61 clamp at zero, and F_suf + F_ms = F_c whenever F_c >= F_ms."""
+    cfg = CONFIGS[name]
+    log = predict_batch(cfg, random_signals(11))
+    assert np.all(log.f_suf >= 0.0) and np.all(log.f_st >= 0.0)
+    margin = cfg.prior.margin
+    above = log.f_c >= margin
+    np.testing.assert_allclose(log.f_suf[above] + margin, log.f_c[above], rtol=0, atol=1e-12)
+    assert np.all(log.f_suf[~above] == 0.0)
+
+
+def test_three_bands_of_eq51() -> None:
+    """With F_c(k-1) = 100 and F_ms = 10: no_slip up to 90, tends_to_slip in (90, 100),
+    slipping from 100 (section 6.2) or whenever the detector fires."""
+    assert classify(50.0, 100.0, 90.0, False) == NO
+    assert classify(90.0, 100.0, 90.0, False) == NO
+    assert classify(90.5, 100.0, 90.0, False) == TENDS
+    assert classify(99.9, 100.0, 90.0, False) == TENDS
+    assert classify(100.0, 100.0, 90.0, False) == SLIP
+    assert classify(10.0, 100.0, 90.0, True) == SLIP
+
+    # Through the predictor: the thresholds of sample k-1 classify sample k.
+    prior = FrictionPrior(coulomb=100.0, static=100.0, stribeck=0.0, margin=10.0)
+    p = FootSlipPredictor(EstimatorConfig(axes="norm", force=prior))
+    assert p.update(50.0, 0.0, 500.0, 0.0, 0.0) == NO
+    assert p.update(95.0, 0.0, 500.0, 0.0, 0.0) == TENDS
+    # 120 N sticking: classified against F_c(k-1) = 100, then Eq. 56 raises F_c to 120.
+    assert p.update(120.0, 0.0, 500.0, 0.0, 0.0) == SLIP
+    assert p.axes[0].f_c == 120.0
+    assert p.update(115.0, 0.0, 500.0, 0.0, 0.0) == TENDS
+    # A detected slip (|a| >= Tr) is slipping whatever the force, and Eq. 58 lowers F_c to
+    # the friction force F_t - m_f a.
+    a = 2.0
+    assert p.update(60.0, 0.0, 500.0, a, 0.0) == SLIP
+    assert p.axes[0].f_c == pytest.approx(60.0 - 2.0 * a)
+    assert p.axes[0].f_st == pytest.approx(120.0 - (60.0 - 2.0 * a))  # Eq. 60
+
+
+def test_coefficient_domain_recovers_mu_under_varying_load() -> None:
+    """Loads from 200 N to 1000 N (a factor of 5): the coefficient estimates recover mu_s and
+    mu_c, while the force-domain F_c is dragged to the lightest slipping stance.
+
+    Tolerance: the force noise (1 N) divided by the lightest load (200 N) is 0.005 per
+    sample; a maximum/minimum over many samples shifts by ~4 of those, plus the ramp during
+    detection (as in the force test, scaled by the load): 0.03 on mu_s, 0.02 on mu_c.
+    """
+    loads = (1000.0, 200.0, 600.0, 400.0, 1000.0, 300.0, 800.0, 200.0, 500.0, 1000.0)
+    ratios = (0.7, 0.8, 1.2, 0.9, 1.15, 1.2, 0.95, 1.3, 1.2, 1.1)
+    spec = SyntheticFoot(normal_loads=loads, peak_ratios=ratios, seed=5)
+    data = simulate_foot(spec)
+    log = predict_batch(EstimatorConfig(domain="coefficient", axes="norm"), data)
+    mu_c, mu_s = log.f_c[-1, 0], log.f_s[-1, 0]
+    assert abs(mu_c - spec.mu_coulomb) <= 0.02, mu_c
+    assert abs(mu_s - spec.mu_static) <= 0.03, mu_s
+    force = predict_batch(EstimatorConfig(axes="norm"), data)
+    # In newtons the estimate is that of the lightest stance that slipped (200 N).
+    assert force.f_c[-1, 0] < spec.mu_coulomb * 300.0
+
+
+def test_norm_axes_see_a_diagonal_push_as_one_cone() -> None:
+    """A push at 45 degrees: the norm estimator recovers mu_s F_N on the magnitude; each
+    paper axis sees only cos(45) of it."""
+    spec = SyntheticFoot(direction=math.pi / 4, seed=6)
+    data = simulate_foot(spec)
+    norm = predict_batch(EstimatorConfig(axes="norm"), data)
+    xy = predict_batch(EstimatorConfig(), data)
+    fs_true = spec.mu_static * spec.normal_loads[0]
+    assert abs(norm.f_s[-1, 0] - fs_true) <= 10.0
+    for i in range(2):
+        assert abs(xy.f_s[-1, i] - fs_true / math.sqrt(2)) <= 10.0
+
+
+def test_sole_force_detector_sees_the_slips() -> None:
+    """Section 4.2: with the sole's friction force measured, every true slip of more than a
+    few samples is detected. With 1 N of noise on each force, F_t - F_f has sigma sqrt(2) N
+    while sticking, so a 5 N threshold (3.5 sigma) fires on ~0.05 % of the sticking samples;
+    the foot's own inertia (2 kg times its small accelerations) adds a little more. We bound
+    false detections at 1 % of the sticking samples."""
+    data = simulate_foot(SyntheticFoot(seed=8))
+    cfg = EstimatorConfig(axes="norm", detector="sole_force", sole_force_threshold=5.0)
+    log = predict_batch(cfg, data)
+    labels = np.array(data["label"])
+    ids = _stance_ids(list(labels))
+    for stance in set(ids[labels == "slipping"]):
+        slipped = (ids == stance) & (labels == "slipping")
+        if slipped.sum() >= 5:
+            assert log.slip_detected[slipped].any(), f"stance {stance} slip not detected"
+    sticking = labels == "no_slip"
+    assert log.slip_detected[sticking].mean() <= 0.01
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad samples
+# ---------------------------------------------------------------------------------------------
+
+
+def test_invalid_samples_are_held_and_counted() -> None:
+    cfg = EstimatorConfig(axes="norm")
+    p = FootSlipPredictor(cfg)
+    p.update(50.0, 0.0, 500.0, 0.0, 0.0)
+    before = (p.axes[0].f_c, p.axes[0].f_s, p.state)
+    bad_samples = [
+        (math.nan, 0.0, 500.0, 0.0, 0.0),
+        (10.0, math.inf, 500.0, 0.0, 0.0),
+        (10.0, 0.0, -1000.0, 0.0, 0.0),  # a normal force no foot weight explains
+        (10.0, 0.0, 500.0, None, 0.0),  # a missing field
+        (10.0, 0.0, 500.0, 0.0, "x"),
+    ]
+    for sample in bad_samples:
+        p.update(*sample)  # type: ignore[arg-type]
+        assert not p.valid
+    assert p.invalid_count == len(bad_samples)
+    assert (p.axes[0].f_c, p.axes[0].f_s, p.state) == before
+    p.update(60.0, 0.0, 500.0, 0.0, 0.0)
+    assert p.valid and p.axes[0].f_s == 60.0
+
+
+def test_batch_outputs_never_nan() -> None:
+    sig = random_signals(9, n=1000)
+    rng = np.random.default_rng(9)
+    for key in ("fx", "fz", "ax"):
+        sig[key][rng.integers(0, 1000, 30)] = np.nan
+    log = predict_batch(EstimatorConfig(domain="coefficient"), sig)
+    assert log.invalid_count >= 30
+    for arr in (log.f_c, log.f_s, log.f_st, log.f_suf):
+        assert np.all(np.isfinite(arr))
+
+
+def test_axis_estimator_reset() -> None:
+    prior = FrictionPrior()
+    est = AxisFrictionEstimator(prior)
+    est.update_sticking(80.0)
+    est.update_slipping(30.0)
+    est.reset(prior)
+    assert (est.f_c, est.f_s, est.f_st) == (prior.coulomb, prior.static, prior.stribeck)
