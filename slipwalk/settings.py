@@ -2,12 +2,17 @@
 
 A file may hold any subset of the sections; what it leaves out keeps its defaults. Files may
 ``include = ["other.toml", ...]`` (paths relative to the including file), merged in order
-before the including file's own keys.
+before the including file's own keys. Scenarios (``configs/scenarios/*.toml``) include a
+robot, a floor, a gait, sensors and the rest, then override what they need.
 """
 
 from __future__ import annotations
 
+from controller.config import ControllerConfig
+from controller.gait_config import GaitConfig
 from estimation.config import EstimatorConfig, LogConfig
+from estimation.state_config import AttitudeConfig, ComEstimatorConfig
+from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 from slipwalk.config import config_section, setting
 
 __all__ = ["Settings"]
@@ -22,4 +27,20 @@ class Settings:
     )
     log: LogConfig = setting(
         default_factory=LogConfig, unit="-", doc="mapping of a recorded log (slipwalk estimate)"
+    )
+    attitude: AttitudeConfig = setting(
+        default_factory=AttitudeConfig, unit="-", doc="IMU attitude estimation (section 4.3.1)"
+    )
+    com_estimator: ComEstimatorConfig = setting(
+        default_factory=ComEstimatorConfig,
+        unit="-",
+        doc="CoM adaptive Kalman filter (section 4.3.2)",
+    )
+    robot: RobotConfig = setting(default_factory=RobotConfig, unit="-", doc="the robot")
+    floor: FloorConfig = setting(default_factory=FloorConfig, unit="-", doc="the floor")
+    sensors: SensorsConfig = setting(default_factory=SensorsConfig, unit="-", doc="sensors")
+    sim: SimConfig = setting(default_factory=SimConfig, unit="-", doc="the physics simulation")
+    gait: GaitConfig = setting(default_factory=GaitConfig, unit="-", doc="the walk")
+    controller: ControllerConfig = setting(
+        default_factory=ControllerConfig, unit="-", doc="whole-body controller"
     )

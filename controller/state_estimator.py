@@ -1,0 +1,186 @@
+r"""Base state from the robot's own sensors: IMU attitude and leg odometry.
+
+Per tick, :meth:`BaseStateEstimator.update`:
+
+1. **Attitude** (paper, section 4.3.1): the trunk IMU's rate gyro and accelerometer feed
+   :class:`~estimation.attitude.AttitudeEstimator` (a Kalman filter for the gravity
+   direction, then an EKF on the quaternion); the base attitude follows from the IMU's fixed
+   mounting (Eq. 14). Roll and pitch are observed through gravity; yaw is the integrated gyro,
+   offset by the known initial heading.
+2. **Angular velocity**: the gyro minus the EKF's bias estimate, rotated into the world.
+3. **Position** by leg odometry: a stance foot is assumed not to move; when a foot becomes a
+   stance foot its sole position is anchored (on the floor, z = 0), and the base is placed so
+   that the kinematics (joint encoders and the estimated attitude) put the stance soles on
+   their anchors, averaged over the stance feet with their ankle loads as weights.
+4. **Linear velocity**: the velocity that keeps the stance soles at rest,
+   :math:`v_b = -(\omega \times r_{foot} + J_q \dot q)`, load-weighted and low-pass filtered
+   (``velocity_time_constant``).
+
+A sliding stance foot breaks the odometry's assumption: the estimate then drifts by the
+slip, as a real robot's would. Invalid readings (dropouts, NaN) are replaced by the last
+valid value of the same element.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.walker import BaseState
+from estimation.attitude import AttitudeEstimator
+
+__all__ = ["BaseStateEstimator", "HoldLastValid"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class HoldLastValid:
+    """Replace non-finite elements of a signal by their last finite value (0 at first)."""
+
+    def __init__(self, shape: int | tuple[int, ...]) -> None:
+        self.value = np.zeros(shape)
+        self.invalid_count = 0
+
+    def __call__(self, sample: npt.ArrayLike) -> FloatArray:
+        x = np.asarray(sample, dtype=np.float64)
+        ok = np.isfinite(x)
+        if ok.all():
+            self.value[...] = x
+        else:
+            self.invalid_count += 1
+            self.value[ok] = x[ok]
+        return self.value
+
+
+def _rot_z(yaw: float) -> FloatArray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class BaseStateEstimator:
+    """Sensor-only base state (see the module docstring).
+
+    Args:
+        model: The controller's robot model (its pinocchio model is reused, with its own
+            data).
+        attitude: The IMU attitude estimator.
+        imu_frame: Name of the IMU frame in the URDF.
+        initial_base_position_in_world: Where the robot starts (m): the known start pose
+            that defines the world frame, not a measurement in the loop.
+        initial_yaw: Its heading (rad).
+        dt: Tick period (s).
+        velocity_time_constant: Low-pass time constant of the linear velocity (s).
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        attitude: AttitudeEstimator,
+        *,
+        imu_frame: str = "imu",
+        initial_base_position_in_world: Sequence[float],
+        initial_yaw: float = 0.0,
+        dt: float = 0.001,
+        velocity_time_constant: float = 0.01,
+    ) -> None:
+        self.model = model
+        self.attitude = attitude
+        self._pm = model.model
+        self._data = self._pm.createData()
+        if not self._pm.existFrame(imu_frame):
+            raise ValueError(f"no frame named {imu_frame!r} in the robot model")
+        q0 = pin.neutral(self._pm)
+        pin.framesForwardKinematics(self._pm, self._data, q0)
+        # IMU mounting in the base frame (fixed): A_I^b.
+        self._rot_imu_in_base = self._data.oMf[self._pm.getFrameId(imu_frame)].rotation.copy()
+        self._rot_yaw0 = _rot_z(initial_yaw)
+        self._q = q0.copy()
+        self._v = np.zeros(self._pm.nv)
+        self._foot_ids = [model.frame_ids[f] for f in FOOT_NAMES]
+        self.position = np.asarray(initial_base_position_in_world, dtype=np.float64).copy()
+        self.velocity = np.zeros(3)
+        self.rotation = self._rot_yaw0.copy()
+        self.angular_velocity = np.zeros(3)
+        self._anchors: dict[str, FloatArray] = {}
+        self._dt = dt
+        self._alpha = 1.0 - math.exp(-dt / velocity_time_constant)
+        self._initialized = False
+        self._gyro = HoldLastValid(3)
+        self._accel = HoldLastValid(3)
+        self._quat = np.zeros(4)
+
+    def update(
+        self,
+        gyro_in_imu: npt.ArrayLike,
+        accel_in_imu: npt.ArrayLike,
+        joint_positions: FloatArray,
+        joint_velocities: FloatArray,
+        stance: Sequence[str],
+        loads: Sequence[float],
+    ) -> BaseState:
+        """Estimate the base state of this tick.
+
+        Args:
+            gyro_in_imu, accel_in_imu: Trunk IMU (rad/s, m/s^2), IMU frame.
+            joint_positions, joint_velocities: Encoders (rad, rad/s), model joint order,
+                already free of NaN.
+            stance: Feet in contact (as the controller decided at the previous tick).
+            loads: Normal load of each foot's ankle sensor (N), for the weights.
+        """
+        gyro = self._gyro(gyro_in_imu)
+        accel = self._accel(accel_in_imu)
+        self.attitude.update(gyro, accel)
+        rot_imu = self._rot_yaw0 @ self.attitude.rotation_matrix
+        rot = rot_imu @ self._rot_imu_in_base.T
+        self.rotation = rot
+        omega_world = rot_imu @ (gyro - self.attitude.gyro_bias)
+        self.angular_velocity = omega_world
+        omega_base = rot.T @ omega_world
+
+        # Kinematics relative to the base (base at the origin, identity orientation).
+        q, v = self._q, self._v
+        q[self.model.joint_q_index] = joint_positions
+        v[:] = 0.0
+        v[3:6] = omega_base
+        v[self.model.joint_v_index] = joint_velocities
+        pm, data = self._pm, self._data
+        pin.forwardKinematics(pm, data, q, v)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        weights, positions, velocities = [], [], []
+        for i, foot in enumerate(FOOT_NAMES):
+            if foot not in stance:
+                self._anchors.pop(foot, None)
+                continue
+            fid = self._foot_ids[i]
+            p_rel = rot @ pin.updateFramePlacement(pm, data, fid).translation
+            # Velocity of the sole with the base's linear velocity at zero, world axes.
+            v_rel = rot @ pin.getFrameVelocity(pm, data, fid, lwa).linear
+            if foot not in self._anchors:
+                # A new stance sole is anchored where the estimate puts it, on the floor.
+                anchor = self.position + p_rel
+                anchor[2] = 0.0
+                self._anchors[foot] = anchor
+            weights.append(max(float(loads[i]), 1.0))
+            positions.append(self._anchors[foot] - p_rel)
+            velocities.append(-v_rel)
+        if weights:
+            w = np.asarray(weights) / sum(weights)
+            if not self._initialized:
+                # The start pose fixes x, y and heading; the height comes from the soles.
+                self.position[2] = float(w @ np.asarray(positions)[:, 2])
+                self._initialized = True
+            else:
+                self.position = w @ np.asarray(positions)
+            self.velocity += self._alpha * (w @ np.asarray(velocities) - self.velocity)
+        else:
+            self.position = self.position + self.velocity * self._dt
+        quat = pin.Quaternion(rot)
+        self._quat[:] = (quat.x, quat.y, quat.z, quat.w)
+        return BaseState(
+            self.position.copy(), self._quat.copy(), self.velocity.copy(), omega_world.copy()
+        )

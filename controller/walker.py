@@ -1,0 +1,310 @@
+r"""The 1 kHz walking controller: walking pattern -> task accelerations -> whole-body QP.
+
+Per tick, :meth:`Walker.step`:
+
+1. updates the rigid-body model at the estimated state (q, v);
+2. advances the :class:`~controller.walk_pattern.WalkPattern` (footsteps, Kajita preview
+   control of the ZMP, swing trajectories);
+3. decides which feet are in contact: a foot is a stance foot of the QP when the plan has it
+   on the ground *and* its ankle sensor is loaded (``contact_force``), or when it has been
+   planned on the ground for longer than ``touchdown_timeout``; a foot planned in the air is
+   a swing foot (early touch-downs are accepted in the last ``early_touchdown`` share of a
+   swing);
+4. turns the references into desired accelerations:
+
+   * horizontal CoM by DCM feedback (the stabilizer): with
+     :math:`\omega = \sqrt{g/z_c}`, :math:`\xi = c + \dot c/\omega`, the commanded ZMP is
+     :math:`p = p_{ref} + (1 + k_\xi/\omega)(\xi - \xi_{ref})` and
+     :math:`\ddot c_{xy} = \omega^2 (c - p)`: the DCM error decays as
+     :math:`e^{-k_\xi t}`; the vertical CoM by PD;
+   * the swing foot's pose by PD around the trajectory's feed-forward acceleration;
+   * the trunk level, facing the mean yaw of the feet;
+   * the joint posture towards the standing configuration (a regularization);
+
+5. solves the QP with the friction coefficient given for each foot and returns the torques.
+
+The walker sees only what a real robot has: the estimated base state, joint encoders and
+the ankle force/torque sensors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+import pinocchio as pin
+
+from controller.config import ControllerConfig
+from controller.footsteps import Footstep
+from controller.gait_config import GaitConfig
+from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.walk_pattern import PatternSample, WalkPattern
+from controller.wbc import QpResult, QpTasks, WholeBodyQP
+
+__all__ = ["BaseState", "Walker", "WalkerOutput", "WalkerReading"]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class WalkerReading(Protocol):
+    """What the walker reads of the sensors (a subset of ``sim.readings.SensorReading``)."""
+
+    @property
+    def time(self) -> float: ...
+    @property
+    def joint_positions(self) -> FloatArray: ...
+    @property
+    def joint_velocities(self) -> FloatArray: ...
+    @property
+    def ankle_wrench_in_foot(self) -> FloatArray: ...
+
+
+@dataclass
+class BaseState:
+    """Pose and twist of the robot's root frame in the world.
+
+    Attributes:
+        position_in_world: (m).
+        quaternion_xyzw: Orientation (x, y, z, w).
+        linear_velocity_in_world: Velocity of the root frame's origin (m/s).
+        angular_velocity_in_world: (rad/s).
+    """
+
+    position_in_world: FloatArray
+    quaternion_xyzw: FloatArray
+    linear_velocity_in_world: FloatArray
+    angular_velocity_in_world: FloatArray
+
+
+@dataclass
+class WalkerOutput:
+    """What one tick produced (arrays owned by the walker, valid until the next tick).
+
+    Attributes:
+        torques: Joint torques (N m), joint order of the model.
+        qp: The QP's result.
+        pattern: The pattern sample of this tick.
+        stance: Feet the QP treated as in contact.
+        com_acceleration_command: Desired CoM acceleration sent to the QP (m/s^2).
+        zmp_command_in_world: The ZMP commanded by the DCM feedback (x, y) (m).
+        zmp_measured_in_world: ZMP from the ankle sensors (x, y) (m); NaN when unloaded.
+        mu: Friction coefficient used for each foot.
+    """
+
+    torques: FloatArray
+    qp: QpResult
+    pattern: PatternSample
+    stance: tuple[str, ...]
+    com_acceleration_command: FloatArray
+    zmp_command_in_world: FloatArray
+    zmp_measured_in_world: FloatArray
+    mu: dict[str, float]
+
+
+def _yaw_rotation(yaw: float) -> FloatArray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class Walker:
+    """The walking controller of one robot (see the module docstring).
+
+    Args:
+        model: The robot's rigid-body model (its joint order is the torques' order).
+        gait: The gait.
+        config: The controller configuration.
+        left_foot, right_foot: Initial sole poses in the world.
+        standing_joint_positions: Posture reference (rad), model joint order.
+        ankle_height: Height of the ankle F/T sensor above the sole (m), for the ZMP.
+        contact_force: Load of an ankle sensor above which a foot is in contact (N).
+        initial_com_in_world: CoM (x, y) at rest at the start, default over the feet.
+    """
+
+    touchdown_timeout = 0.05  # s a planned stance waits for the ankle sensor's load
+    early_touchdown = 0.85  # share of a swing after which a loaded foot is a stance foot
+
+    def __init__(
+        self,
+        model: RobotModel,
+        gait: GaitConfig,
+        config: ControllerConfig,
+        left_foot: Footstep,
+        right_foot: Footstep,
+        standing_joint_positions: npt.ArrayLike,
+        *,
+        ankle_height: float,
+        contact_force: float = 50.0,
+        initial_com_in_world: npt.ArrayLike | None = None,
+    ) -> None:
+        self.model = model
+        self.gait = gait
+        self.config = config
+        self.qp = WholeBodyQP(model, config)
+        self.pattern = WalkPattern(
+            gait,
+            left_foot,
+            right_foot,
+            foot_length=model.sole_length,
+            foot_width=model.sole_width,
+            initial_com_in_world=initial_com_in_world,
+        )
+        self.q_posture = np.asarray(standing_joint_positions, dtype=np.float64).copy()
+        self.ankle_height = ankle_height
+        self.contact_force = contact_force
+        self.omega = math.sqrt(gait.gravity / gait.com_height)
+        self._planned_since = {foot: 0.0 for foot in FOOT_NAMES}
+        self._was_planned = {foot: True for foot in FOOT_NAMES}
+        self._stance: tuple[str, ...] = FOOT_NAMES
+        self._com_acc = np.zeros(3)
+        self._zmp_cmd = np.zeros(2)
+        self._zmp_meas = np.zeros(2)
+        self._swing_acc = {foot: np.zeros(6) for foot in FOOT_NAMES}
+        self._mu_default = {foot: gait.mu_nominal for foot in FOOT_NAMES}
+
+    # -- contacts --------------------------------------------------------------------------
+
+    def _contacts(self, sample: PatternSample, loads: FloatArray) -> tuple[str, ...]:
+        stance = []
+        for i, foot in enumerate(FOOT_NAMES):
+            planned = foot in sample.stance_sides
+            if planned and not self._was_planned[foot]:
+                self._planned_since[foot] = sample.t
+            self._was_planned[foot] = planned
+            loaded = loads[i] >= self.contact_force
+            if planned:
+                waited = sample.t - self._planned_since[foot]
+                if foot in self._stance or loaded or waited >= self.touchdown_timeout:
+                    stance.append(foot)
+            elif (
+                sample.swing_side == foot
+                and sample.phase_progress >= self.early_touchdown
+                and loaded
+            ):
+                stance.append(foot)
+        if not stance:  # never leave the QP without a contact: keep the most loaded foot
+            stance.append(FOOT_NAMES[int(np.argmax(loads))])
+        return tuple(stance)
+
+    def _measured_zmp(self, reading: WalkerReading) -> None:
+        num = np.zeros(2)
+        total = 0.0
+        d = self.ankle_height
+        for i, foot in enumerate(FOOT_NAMES):
+            fx, fy, fz, mx, my, _ = reading.ankle_wrench_in_foot[i]
+            if not fz > self.contact_force:
+                continue
+            # CoP on the sole from the wrench at the ankle, d above the sole (foot frame).
+            cop = np.array([(-my - fx * d) / fz, (mx - fy * d) / fz, 0.0])
+            terms = self.model.frames[foot]
+            p = terms.position_in_world + terms.rotation_to_world @ cop
+            num += fz * p[:2]
+            total += fz
+        if total > 0.0:
+            self._zmp_meas[:] = num / total
+        else:
+            self._zmp_meas[:] = np.nan
+
+    # -- one tick --------------------------------------------------------------------------
+
+    def step(
+        self,
+        reading: WalkerReading,
+        base: BaseState,
+        mu: dict[str, float] | None = None,
+    ) -> WalkerOutput:
+        """Compute the torques of this tick.
+
+        Args:
+            reading: Sensor readings (joint encoders and ankle sensors).
+            base: Estimated base state.
+            mu: Friction coefficient per foot for the QP (default: the gait's nominal).
+        """
+        m, cfg = self.model, self.config
+        q, v = m.pack_state(
+            base.position_in_world,
+            base.quaternion_xyzw,
+            base.linear_velocity_in_world,
+            base.angular_velocity_in_world,
+            reading.joint_positions,
+            reading.joint_velocities,
+        )
+        m.update(q, v)
+        sample = self.pattern.update(reading.time)
+        loads = reading.ankle_wrench_in_foot[:, 2]
+        self._stance = stance = self._contacts(sample, np.nan_to_num(loads, nan=0.0))
+        self._measured_zmp(reading)
+
+        # Horizontal CoM: DCM feedback around the preview reference.
+        w = self.omega
+        c, cd = m.com, m.com_velocity
+        c_ref = sample.com_position_in_world
+        cd_ref = sample.com_velocity_in_world
+        xi = c[:2] + cd[:2] / w
+        xi_ref = c_ref[:2] + cd_ref[:2] / w
+        p_ref = sample.zmp_model_in_world
+        self._zmp_cmd[:] = p_ref + (1.0 + cfg.dcm_gain / w) * (xi - xi_ref)
+        acc = self._com_acc
+        acc[:2] = w * w * (c[:2] - self._zmp_cmd)
+        acc[2] = (
+            sample.com_acceleration_in_world[2]
+            + cfg.com.kp * (c_ref[2] - c[2])
+            + cfg.com.kd * (cd_ref[2] - cd[2])
+        )
+
+        # Trunk: level, facing the feet's mean yaw.
+        yaw = 0.5 * (sample.left_foot.yaw_in_world + sample.right_foot.yaw_in_world)
+        if abs(sample.left_foot.yaw_in_world - sample.right_foot.yaw_in_world) > math.pi:
+            yaw += math.pi
+        trunk = m.frames["trunk"]
+        err = pin.log3(_yaw_rotation(yaw) @ trunk.rotation_to_world.T)
+        trunk_acc = cfg.trunk.kp * err - cfg.trunk.kd * trunk.velocity[3:]
+
+        # Swing feet: PD around the trajectory.
+        swing_acc: dict[str, FloatArray] = {}
+        g_sw = cfg.swing
+        for foot in FOOT_NAMES:
+            if foot in stance:
+                continue
+            target = sample.left_foot if foot == "left" else sample.right_foot
+            terms = m.frames[foot]
+            a = self._swing_acc[foot]
+            a[:3] = (
+                target.linear_acceleration_in_world
+                + g_sw.kp * (target.position_in_world - terms.position_in_world)
+                + g_sw.kd * (target.linear_velocity_in_world - terms.velocity[:3])
+            )
+            rot_err = pin.log3(_yaw_rotation(target.yaw_in_world) @ terms.rotation_to_world.T)
+            a[3:] = (
+                target.angular_acceleration_in_world
+                + g_sw.kp * rot_err
+                + g_sw.kd * (target.angular_velocity_in_world - terms.velocity[3:])
+            )
+            swing_acc[foot] = a
+
+        posture = cfg.posture.kp * (
+            self.q_posture - reading.joint_positions
+        ) - cfg.posture.kd * np.asarray(reading.joint_velocities)
+        mu_used = self._mu_default if mu is None else mu
+        result = self.qp.solve(
+            QpTasks(
+                stance=stance,
+                mu=mu_used,
+                com_acceleration=acc,
+                trunk_angular_acceleration=trunk_acc,
+                posture_acceleration=posture,
+                swing_acceleration=swing_acc,
+            )
+        )
+        return WalkerOutput(
+            torques=result.torques,
+            qp=result,
+            pattern=sample,
+            stance=stance,
+            com_acceleration_command=acc,
+            zmp_command_in_world=self._zmp_cmd,
+            zmp_measured_in_world=self._zmp_meas,
+            mu=dict(mu_used),
+        )

@@ -1,0 +1,323 @@
+r"""Whole-body inverse-dynamics QP, formulated with pinocchio and solved with ProxQP.
+
+Decision variables :math:`x = [\dot v;\ \tilde f]`: the generalized accelerations and the
+contact forces at the 4 sole corners of each stance foot, in world axes, solved for in units
+of ``force_scale`` (:math:`f = s \tilde f`, for conditioning). Torques are eliminated:
+:math:`\tau = M_a \dot v + h_a - J_a^T f`.
+
+Hard constraints:
+
+* floating-base dynamics, the 6 unactuated rows: :math:`M_u \dot v + h_u = J_u^T f`;
+* stance feet: :math:`J_{foot} \dot v + \dot J_{foot} v = -k_d\, v_{foot}` (zero acceleration
+  of a foot at rest; the damping removes the drift of a foot that moves);
+* unilateral normal force at each corner: :math:`f_z \ge f_{min}`;
+* a linearized friction cone at each corner, an inner approximation of the circular cone
+  :math:`\|f_t\| \le \mu f_z`: N facets
+  :math:`\cos\theta_k f_x + \sin\theta_k f_y \le \mu \cos(\pi/N) f_z`, whose inscribed
+  circle is the cone of :math:`\mu\cos(\pi/N)` and whose polygon lies inside the cone of
+  :math:`\mu`; the coefficient is a per-foot input at every solve;
+* torque limits: :math:`\tau_{min} \le M_a \dot v + h_a - J_a^T f \le \tau_{max}`.
+
+Tasks are weighted least-squares terms :math:`w\,\|A \dot v - b\|^2` (CoM, swing foot,
+trunk orientation, posture), plus small regularizations of the forces and accelerations.
+Constraints are hard and tasks soft: when a cone cannot carry what a task asks, the cone
+holds and the task gives way.
+
+A failed solve never stops the loop: a warm-started solve that fails is retried cold; if that
+fails too, :class:`WholeBodyQP` returns the last good torques for up to
+``fallback_hold_ticks`` ticks, then gravity compensation with joint damping. Every failure
+is counted (:attr:`WholeBodyQP.failures`) and logged (rate-limited).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import proxsuite
+
+from controller.config import ControllerConfig
+from controller.robot_model import FOOT_NAMES, RobotModel
+
+__all__ = ["QpResult", "QpTasks", "WholeBodyQP", "friction_cone_rows"]
+
+logger = logging.getLogger(__name__)
+FloatArray = npt.NDArray[np.float64]
+
+
+def friction_cone_rows(mu: float, facets: int) -> FloatArray:
+    r"""Rows ``G`` of the inner linearized cone, ``G @ f <= 0`` for ``f = (fx, fy, fz)``.
+
+    Facet k has outward normal :math:`(\cos\theta_k, \sin\theta_k)` with
+    :math:`\theta_k = 2\pi k / N` and offset :math:`\mu\cos(\pi/N) f_z`: the polygon's vertices
+    lie on the circle of radius :math:`\mu f_z`, so every force it admits satisfies
+    :math:`\|f_t\| \le \mu f_z`.
+    """
+    theta = 2.0 * np.pi * np.arange(facets) / facets
+    rows = np.empty((facets, 3))
+    rows[:, 0] = np.cos(theta)
+    rows[:, 1] = np.sin(theta)
+    rows[:, 2] = -mu * math.cos(math.pi / facets)
+    return rows
+
+
+@dataclass
+class QpTasks:
+    """The desired accelerations of the tasks for one solve.
+
+    Attributes:
+        stance: Feet in contact, a subset of ``("left", "right")``, at least one.
+        mu: Friction coefficient the QP may use at each foot (1), ``{"left": .., "right": ..}``.
+        com_acceleration: Desired CoM acceleration in the world (m/s^2), shape (3,).
+        trunk_angular_acceleration: Desired trunk angular acceleration, world axes (rad/s^2).
+        posture_acceleration: Desired joint accelerations, controller order (rad/s^2).
+        swing_acceleration: Per swing foot, desired 6-D acceleration of its sole frame,
+            LOCAL_WORLD_ALIGNED [linear; angular] (m/s^2, rad/s^2).
+    """
+
+    stance: tuple[str, ...]
+    mu: dict[str, float]
+    com_acceleration: FloatArray
+    trunk_angular_acceleration: FloatArray
+    posture_acceleration: FloatArray
+    swing_acceleration: dict[str, FloatArray] = field(default_factory=dict)
+
+
+@dataclass
+class QpResult:
+    """Outcome of one solve.
+
+    Attributes:
+        torques: Joint torques to apply, controller order (N m).
+        accelerations: Generalized accelerations (pinocchio order), or zeros on fallback.
+        forces: Per stance foot, the 4 corner forces in world axes (N), shape (4, 3).
+        ok: The QP was solved (warm or cold); False means a fallback command.
+        fallback: "" when solved, else "hold" or "gravity".
+        iterations: ProxQP iterations of the accepted solve.
+        solve_us: Time in ProxQP (us).
+        assemble_us: Time assembling the QP (us).
+    """
+
+    torques: FloatArray
+    accelerations: FloatArray
+    forces: dict[str, FloatArray]
+    ok: bool
+    fallback: str
+    iterations: int
+    solve_us: float
+    assemble_us: float
+
+
+class _Structure:
+    """Buffers and a ProxQP object for one contact set (its dimensions are fixed).
+
+    The constant parts of the constraint matrix (cone facet normals, unilateral rows) are
+    written once; each solve overwrites only what changes.
+    """
+
+    def __init__(self, stance: tuple[str, ...], nv: int, n_joints: int, facets: int, s: float):
+        self.stance = stance
+        nc = 4 * len(stance)
+        self.nc = nc
+        self.n = n = nv + 3 * nc
+        self.n_eq = n_eq = 6 + 6 * len(stance)
+        self.n_cone = nc * (facets + 1)
+        self.n_in = n_in = self.n_cone + n_joints
+        self.qp: proxsuite.proxqp.dense.QP | None = None
+        self.solved_once = False
+        self.H = np.zeros((n, n))
+        self.g = np.zeros(n)
+        self.A = np.zeros((n_eq, n))
+        self.b = np.zeros(n_eq)
+        self.C = np.zeros((n_in, n))
+        self.lo = np.full(n_in, -np.inf)
+        self.hi = np.zeros(n_in)
+        self.jc = np.zeros((3 * nc, nv))
+        # Cone rows: for corner i, `facets` facet rows then one unilateral row.
+        theta = 2.0 * np.pi * np.arange(facets) / facets
+        self.mu_rows: list[npt.NDArray[np.intp]] = []  # facet rows of each foot
+        self.mu_col: list[npt.NDArray[np.intp]] = []  # the fz column of those rows
+        row = 0
+        for k in range(len(stance)):
+            rows: list[int] = []
+            cols: list[int] = []
+            for i in range(4):
+                col = nv + 3 * (4 * k + i)
+                self.C[row : row + facets, col] = s * np.cos(theta)
+                self.C[row : row + facets, col + 1] = s * np.sin(theta)
+                rows.extend(range(row, row + facets))
+                cols.extend([col + 2] * facets)
+                row += facets
+                self.C[row, col + 2] = s
+                self.lo[row] = 0.0  # set per solve (min corner force)
+                self.hi[row] = np.inf
+                row += 1
+            self.mu_rows.append(np.array(rows))
+            self.mu_col.append(np.array(cols))
+        self.unilateral_rows = np.array(
+            [r for r in range(self.n_cone) if (r + 1) % (facets + 1) == 0]
+        )
+
+
+class WholeBodyQP:
+    """The inverse-dynamics QP of :mod:`controller.wbc` for one robot."""
+
+    def __init__(self, model: RobotModel, config: ControllerConfig) -> None:
+        self.model = model
+        self.config = config
+        self.failures = 0
+        self.fallback_ticks = 0
+        self.solves = 0
+        self._structures: dict[tuple[str, ...], _Structure] = {}
+        self._last_torques: FloatArray | None = None
+        self._ticks_since_good = 0
+        self._last_warning = -math.inf
+        self._cone_factor = math.cos(math.pi / config.cone_facets)
+
+    def _structure(self, stance: tuple[str, ...]) -> _Structure:
+        st = self._structures.get(stance)
+        if st is None:
+            m, cfg = self.model, self.config
+            st = _Structure(stance, m.nv, m.n_joints, cfg.cone_facets, cfg.qp.force_scale)
+            st.lo[st.unilateral_rows] = cfg.min_corner_force
+            self._structures[stance] = st
+        return st
+
+    def solve(self, tasks: QpTasks) -> QpResult:
+        """Assemble and solve the QP for the current model state (after ``model.update``)."""
+        t0 = time.perf_counter()
+        m, cfg = self.model, self.config
+        stance = tuple(f for f in FOOT_NAMES if f in tasks.stance)
+        if not stance:
+            raise ValueError("the QP needs at least one stance foot")
+        st = self._structure(stance)
+        nv = m.nv
+        s = cfg.qp.force_scale
+        jv = m.joint_v_index  # controller joint i -> velocity index
+        jc = st.jc
+        for k, foot in enumerate(stance):
+            jc[12 * k : 12 * (k + 1)] = m.corner_jacobians(foot)[1]
+
+        # --- cost ---------------------------------------------------------------------------
+        H, g = st.H, st.g
+        Hv = H[:nv, :nv]
+        gv = g[:nv]
+        trunk = m.frames["trunk"]
+        jt = trunk.jacobian[3:]
+        w = cfg.com.weight
+        Hv[:] = (w * m.com_jacobian.T) @ m.com_jacobian
+        gv[:] = (-w * m.com_jacobian.T) @ (tasks.com_acceleration - m.com_drift)
+        w = cfg.trunk.weight
+        Hv += (w * jt.T) @ jt
+        gv -= (w * jt.T) @ (tasks.trunk_angular_acceleration - trunk.drift[3:])
+        w = cfg.swing.weight
+        for foot, acc in tasks.swing_acceleration.items():
+            if foot not in stance:
+                terms = m.frames[foot]
+                Hv += (w * terms.jacobian.T) @ terms.jacobian
+                gv -= (w * terms.jacobian.T) @ (acc - terms.drift)
+        # Posture: joint accelerations; a small regularization of every acceleration.
+        w = cfg.posture.weight
+        Hv[jv, jv] += w
+        gv[jv] -= w * tasks.posture_acceleration
+        Hv.flat[:: nv + 1] += cfg.acceleration_weight
+        H.flat[nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
+
+        # --- equalities: floating-base dynamics, stance feet at rest ------------------------
+        A, b = st.A, st.b
+        A[:6, :nv] = m.M[:6]
+        A[:6, nv:] = -s * jc[:, :6].T
+        b[:6] = -m.h[:6]
+        for k, foot in enumerate(stance):
+            terms = m.frames[foot]
+            A[6 + 6 * k : 12 + 6 * k, :nv] = terms.jacobian
+            b[6 + 6 * k : 12 + 6 * k] = -cfg.stance_damping * terms.velocity - terms.drift
+
+        # --- inequalities: cones (mu per foot), torque limits -------------------------------
+        C, lo, hi = st.C, st.lo, st.hi
+        for k, foot in enumerate(stance):
+            mu = float(tasks.mu[foot])
+            if not math.isfinite(mu) or mu < 0.0:
+                raise ValueError(f"friction coefficient of the {foot} foot must be >= 0, got {mu}")
+            C[st.mu_rows[k], st.mu_col[k]] = -mu * self._cone_factor * s
+        r = st.n_cone
+        C[r:, :nv] = m.M[jv]
+        C[r:, nv:] = -s * jc[:, jv].T
+        h_a = m.h[jv]
+        np.subtract(-m.torque_limits, h_a, out=lo[r:])
+        np.subtract(m.torque_limits, h_a, out=hi[r:])
+        t1 = time.perf_counter()
+
+        x, iterations, ok = self._solve(st)
+        t2 = time.perf_counter()
+        self.solves += 1
+        if ok:
+            vdot = x[:nv]
+            f = s * x[nv:]
+            torques = m.M[jv] @ vdot + h_a - jc[:, jv].T @ f
+            np.clip(torques, -m.torque_limits, m.torque_limits, out=torques)
+            self._last_torques = torques
+            self._ticks_since_good = 0
+            forces = {foot: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, foot in enumerate(stance)}
+            return QpResult(
+                torques, vdot.copy(), forces, True, "", iterations, (t2 - t1) * 1e6, (t1 - t0) * 1e6
+            )
+        return self._fallback((t2 - t1) * 1e6, (t1 - t0) * 1e6)
+
+    def _solve(self, st: _Structure) -> tuple[FloatArray, int, bool]:
+        qp_cfg = self.config.qp
+        H, g, A, b, C, lo, hi = st.H, st.g, st.A, st.b, st.C, st.lo, st.hi
+        solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        if st.qp is not None and st.solved_once and qp_cfg.warm_start:
+            st.qp.update(H, g, A, b, C, lo, hi)
+            st.qp.solve()
+            if st.qp.results.info.status == solved and np.all(np.isfinite(st.qp.results.x)):
+                return st.qp.results.x, int(st.qp.results.info.iter), True
+            logger.debug("warm-started QP failed (%s); retrying cold", st.qp.results.info.status)
+        # Cold start: a fresh solver object (proxsuite 0.8.0 must not be told to warm start
+        # before its first solve).
+        qp = proxsuite.proxqp.dense.QP(st.n, st.n_eq, st.n_in)
+        qp.settings.eps_abs = qp_cfg.eps_abs
+        qp.settings.eps_rel = qp_cfg.eps_rel
+        qp.settings.max_iter = qp_cfg.max_iter
+        qp.settings.verbose = False
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        qp.init(H, g, A, b, C, lo, hi)
+        qp.solve()
+        st.qp = qp
+        if qp.results.info.status == solved and np.all(np.isfinite(qp.results.x)):
+            if not st.solved_once:
+                st.solved_once = True
+            qp.settings.initial_guess = (
+                proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            )
+            return qp.results.x, int(qp.results.info.iter), True
+        st.solved_once = False
+        return qp.results.x, int(qp.results.info.iter), False
+
+    def _fallback(self, solve_us: float, assemble_us: float) -> QpResult:
+        m = self.model
+        self.failures += 1
+        self._ticks_since_good += 1
+        now = time.monotonic()
+        if now - self._last_warning > 1.0:
+            logger.warning(
+                "whole-body QP failed (%d failures so far); using the fallback command",
+                self.failures,
+            )
+            self._last_warning = now
+        if self._last_torques is not None and self._ticks_since_good <= (
+            self.config.qp.fallback_hold_ticks
+        ):
+            torques = self._last_torques
+            kind = "hold"
+        else:
+            torques = m.gravity_torques() - self.config.posture.kd * m.joint_velocities(m.v)
+            np.clip(torques, -m.torque_limits, m.torque_limits, out=torques)
+            kind = "gravity"
+        self.fallback_ticks += 1
+        return QpResult(torques, np.zeros(m.nv), {}, False, kind, 0, solve_us, assemble_us)

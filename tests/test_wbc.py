@@ -1,0 +1,209 @@
+"""The whole-body inverse-dynamics QP on analytic cases (controller/wbc.py).
+
+Physics checked: Newton's law on the contact forces, friction cones at every corner, the
+CoM task giving way when a cone cannot carry it, torque limits, and a failed solve falling
+back without an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from controller.config import ControllerConfig
+from controller.robot_model import RobotModel
+from controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows
+from sim.config import RobotConfig
+from sim.robot import describe_robot
+
+G = 9.81
+
+
+@pytest.fixture(scope="module")
+def standing(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
+    m = RobotModel(
+        str(d.urdf_path),
+        d.joint_names,
+        sole_length=d.sole_size[0],
+        sole_width=d.sole_size[1],
+        torque_limits=d.torque_limits,
+    )
+    zeros = np.zeros(3)
+    q, v = m.pack_state(
+        zeros,
+        np.array([0.0, 0.0, 0.0, 1.0]),
+        zeros,
+        zeros,
+        np.array(d.standing_joint_positions),
+        np.zeros(m.n_joints),
+    )
+    m.update(q, v)
+    q[2] -= m.frames["left"].position_in_world[2]  # soles on z = 0
+    m.update(q, v)
+    return m
+
+
+def tasks(m: RobotModel, stance=("left", "right"), mu=0.8, com_acc=(0.0, 0.0, 0.0)) -> QpTasks:
+    return QpTasks(
+        stance=stance,
+        mu={"left": mu, "right": mu},
+        com_acceleration=np.array(com_acc, dtype=float),
+        trunk_angular_acceleration=np.zeros(3),
+        posture_acceleration=np.zeros(m.n_joints),
+    )
+
+
+def total_force(result) -> np.ndarray:
+    return sum(f.sum(axis=0) for f in result.forces.values())
+
+
+def achieved_com_acc(m: RobotModel, result) -> np.ndarray:
+    return m.com_jacobian @ result.accelerations + m.com_drift
+
+
+def assert_cones(result, mu: float, facets: int, tol: float = 1e-6) -> None:
+    for foot, f in result.forces.items():
+        ft = np.hypot(f[:, 0], f[:, 1])
+        assert np.all(f[:, 2] >= -tol), foot
+        # Inner approximation: inside the true cone of mu, and inside mu cos(pi/N) on facets.
+        assert np.all(ft <= mu * f[:, 2] + tol), (foot, ft / f[:, 2])
+        assert np.all(friction_cone_rows(mu, facets) @ f.T <= tol)
+
+
+def test_standing_forces_sum_to_the_weight(standing: RobotModel) -> None:
+    m = standing
+    cfg = ControllerConfig()
+    qp = WholeBodyQP(m, cfg)
+    r = qp.solve(tasks(m))
+    assert r.ok
+    f = total_force(r)
+    # At rest with zero desired accelerations: sum of contact forces = m g, no tangential.
+    np.testing.assert_allclose(f, [0.0, 0.0, m.mass * G], atol=1e-3 * m.mass * G)
+    assert_cones(r, 0.8, cfg.cone_facets)
+    # Each foot carries about half the weight (the stance is symmetric).
+    fz = {foot: v[:, 2].sum() for foot, v in r.forces.items()}
+    assert fz["left"] == pytest.approx(fz["right"], rel=0.05)
+
+
+def test_single_support_carries_the_weight_on_one_foot(standing: RobotModel) -> None:
+    m = standing
+    qp = WholeBodyQP(m, ControllerConfig())
+    r = qp.solve(tasks(m, stance=("left",)))
+    assert r.ok and set(r.forces) == {"left"}
+    # The CoM is not above the left foot, so it must accelerate: Newton on the whole robot.
+    acc = achieved_com_acc(m, r)
+    np.testing.assert_allclose(
+        total_force(r), m.mass * (acc + np.array([0.0, 0.0, G])), rtol=1e-3, atol=1.0
+    )
+
+
+def test_newton_holds_for_any_request(standing: RobotModel) -> None:
+    """Sum of contact forces = m (c_ddot + g) whatever is asked (the dynamics are hard)."""
+    m = standing
+    qp = WholeBodyQP(m, ControllerConfig())
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        req = rng.normal(0, 1.0, 3)
+        r = qp.solve(tasks(m, com_acc=req))
+        assert r.ok
+        acc = achieved_com_acc(m, r)
+        np.testing.assert_allclose(
+            total_force(r), m.mass * (acc + np.array([0.0, 0.0, G])), rtol=1e-3, atol=1.0
+        )
+
+
+@pytest.mark.parametrize("facets", [4, 8])
+def test_cone_holds_and_com_task_gives_way(standing: RobotModel, facets: int) -> None:
+    """Ask for 3 m/s^2 forward with mu = 0.1: the cones hold at every corner and the CoM
+    gets at most what friction allows, mu cos(pi/N) g (the inner cone's reach)."""
+    m = standing
+    mu = 0.1
+    cfg = replace(ControllerConfig(), cone_facets=facets)
+    qp = WholeBodyQP(m, cfg)
+    r = qp.solve(tasks(m, mu=mu, com_acc=(3.0, 0.0, 0.0)))
+    assert r.ok
+    assert_cones(r, mu, facets)
+    acc = achieved_com_acc(m, r)
+    f = total_force(r)
+    reach = mu * math.cos(math.pi / facets)
+    assert abs(f[0]) <= reach * f[2] * (1 + 1e-6)
+    assert acc[0] < 3.0 * 0.5  # the task gave way...
+    assert acc[0] == pytest.approx(reach * (G + acc[2]), rel=0.05)  # ...up to the cone's reach
+
+
+def test_friction_cone_rows_are_an_inner_approximation() -> None:
+    rng = np.random.default_rng(1)
+    for facets in (3, 4, 8, 16):
+        rows = friction_cone_rows(0.5, facets)
+        f = np.column_stack([rng.uniform(-1, 1, (5000, 2)), np.ones(5000)])
+        inside = np.all(f @ rows.T <= 0.0, axis=1)
+        assert inside.any()
+        assert np.all(np.hypot(f[inside, 0], f[inside, 1]) <= 0.5 + 1e-12)
+        # The inscribed circle of the polygon, radius mu cos(pi/N), is entirely admitted.
+        ang = rng.uniform(0, 2 * np.pi, 1000)
+        r = 0.5 * math.cos(math.pi / facets) * (1 - 1e-9)
+        circle = np.column_stack([r * np.cos(ang), r * np.sin(ang), np.ones(1000)])
+        assert np.all(circle @ rows.T <= 0.0)
+
+
+def test_torque_limits_hold(standing: RobotModel) -> None:
+    m = standing
+    limits = m.torque_limits.copy()
+    cfg = ControllerConfig()
+    qp = WholeBodyQP(m, cfg)
+    free = qp.solve(tasks(m, com_acc=(0.0, 0.0, -2.0)))
+    assert free.ok
+    # Halve each limit below what the unconstrained solution used, where it used any.
+    tight = np.maximum(0.6 * np.abs(free.torques), 1.0)
+    m.torque_limits = np.minimum(limits, tight)
+    try:
+        r = WholeBodyQP(m, cfg).solve(tasks(m, com_acc=(0.0, 0.0, -2.0)))
+        assert r.ok
+        assert np.all(np.abs(r.torques) <= m.torque_limits * (1 + 1e-6))
+        # The limits hold on the dynamics' torques themselves, not by clipping the output:
+        # tau = M_a vdot + h_a - J_a^T f.
+        jv = m.joint_v_index
+        tau = m.M[jv] @ r.accelerations + m.h[jv]
+        for foot, f in r.forces.items():
+            tau -= m.corner_jacobians(foot)[1][:, jv].T @ f.reshape(-1)
+        assert np.all(np.abs(tau) <= m.torque_limits * (1 + 1e-4) + 1e-6)
+        np.testing.assert_allclose(tau, r.torques, atol=1e-4 * m.torque_limits.max())
+    finally:
+        m.torque_limits = limits
+
+
+def test_a_failed_solve_falls_back_and_is_counted(standing: RobotModel) -> None:
+    m = standing
+    limits = m.torque_limits.copy()
+    # Every stance corner must push 1 kN: feasible with the real torque limits (the robot
+    # is thrown upwards), infeasible once torques are capped at 1e-3 N m, because bent legs
+    # cannot pass such forces without torque.
+    base = ControllerConfig(min_corner_force=1000.0)
+    cfg = replace(base, qp=replace(base.qp, max_iter=100, fallback_hold_ticks=3))
+    qp = WholeBodyQP(m, cfg)
+    good = qp.solve(tasks(m))
+    assert good.ok
+    m.torque_limits = np.full_like(limits, 1e-3)
+    try:
+        r = qp.solve(tasks(m))
+        assert not r.ok and r.fallback == "hold"
+        np.testing.assert_allclose(r.torques, good.torques)
+        assert qp.failures == 1
+        for _ in range(cfg.qp.fallback_hold_ticks):
+            r = qp.solve(tasks(m))
+        assert r.fallback == "gravity" and np.all(np.isfinite(r.torques))
+        assert qp.failures == cfg.qp.fallback_hold_ticks + 1
+    finally:
+        m.torque_limits = limits
+    r = qp.solve(tasks(m))
+    assert r.ok  # recovers as soon as the problem is feasible again
+
+
+def test_bad_mu_is_an_error(standing: RobotModel) -> None:
+    qp = WholeBodyQP(standing, ControllerConfig())
+    with pytest.raises(ValueError, match="friction coefficient"):
+        qp.solve(tasks(standing, mu=math.nan))
