@@ -30,9 +30,27 @@ class QpConfig:
     eps_abs: float = setting(1e-6, unit="1", doc="absolute tolerance of ProxQP", gt=0.0)
     eps_rel: float = setting(0.0, unit="1", doc="relative tolerance of ProxQP", ge=0.0)
     max_iter: int = setting(
-        300, unit="1", doc="ProxQP iteration limit (bounds the cost of a failing solve)", ge=1
+        50, unit="1", doc="ProxQP outer iteration limit (bounds the cost of a failing solve)", ge=1
+    )
+    max_iter_in: int = setting(
+        20,
+        unit="1",
+        doc="ProxQP inner iterations per outer one (its default, 1500, let one infeasible solve "
+        "run for seconds)",
+        ge=1,
     )
     warm_start: bool = setting(True, unit="-", doc="warm-start from the previous solution")
+    backend: Literal["primal_ldlt", "primal_dual_ldlt"] = setting(
+        "primal_ldlt",
+        unit="-",
+        doc="ProxQP dense backend; primal_ldlt is faster when inequalities outnumber variables",
+    )
+    preconditioner: bool = setting(
+        False,
+        unit="-",
+        doc="Ruiz equilibration at each cold start (the force scaling already conditions the "
+        "problem; the preconditioner costs 0.3-0.7 ms); warm solves never recompute it",
+    )
     force_scale: float = setting(
         100.0, unit="N", doc="contact forces are solved for in units of this (conditioning)", gt=0.0
     )

@@ -110,6 +110,12 @@ class RobotModel:
         # order and maps torques back with this permutation.
         self.joint_v_index = self._idx_v
         self.joint_q_index = self._idx_q
+        # The same selections as slices when the joints are contiguous and in order (the usual
+        # case): numpy then returns views instead of copies.
+        contiguous = bool(np.all(np.diff(self._idx_v) == 1))
+        self.joint_v_select: slice | npt.NDArray[np.intp] = (
+            slice(int(self._idx_v[0]), int(self._idx_v[-1]) + 1) if contiguous else self._idx_v
+        )
         frames = {}
         for key, name in (
             ("left", foot_frames[0]),
@@ -141,6 +147,8 @@ class RobotModel:
             for key in frames
         }
         self._zero_v = np.zeros(nv)
+        self._skew = np.zeros((12, 3))
+        self._corner_jac = {key: np.zeros((12, nv)) for key in FOOT_NAMES}
         self._lower = np.tril_indices(nv, -1)
         self.q = pin.neutral(self.model)
         self.v = np.zeros(nv)
@@ -221,18 +229,24 @@ class RobotModel:
         """Corner positions in the world (4, 3) and their linear Jacobians (12, nv).
 
         ``J_corner = J_v - [r]x J_w`` with ``r`` the corner's offset from the sole origin in
-        world axes.
+        world axes. The Jacobians are a buffer of the model, overwritten by the next call for
+        the same foot.
         """
         terms = self.frames[foot]
         offsets = self.corners_in_foot @ terms.rotation_to_world.T  # (4, 3) in world axes
-        jv, jw = terms.jacobian[:3], terms.jacobian[3:]
-        # r x w for each corner: rows (ry w_z - rz w_y, rz w_x - rx w_z, rx w_y - ry w_x)
-        rx, ry, rz = offsets[:, 0:1], offsets[:, 1:2], offsets[:, 2:3]
-        out = np.empty((4, 3, self.nv))
-        out[:, 0] = jv[0] - (ry * jw[2] - rz * jw[1])
-        out[:, 1] = jv[1] - (rz * jw[0] - rx * jw[2])
-        out[:, 2] = jv[2] - (rx * jw[1] - ry * jw[0])
-        return terms.position_in_world + offsets, out.reshape(12, self.nv)
+        # Stacked skew matrices [r]x of the 4 offsets, (12, 3): out = J_v (x4) - [r]x J_w.
+        skew = self._skew
+        rx, ry, rz = offsets[:, 0], offsets[:, 1], offsets[:, 2]
+        skew[0::3, 1] = -rz
+        skew[0::3, 2] = ry
+        skew[1::3, 0] = rz
+        skew[1::3, 2] = -rx
+        skew[2::3, 0] = -ry
+        skew[2::3, 1] = rx
+        out = self._corner_jac[foot]
+        out.reshape(4, 3, self.nv)[:] = terms.jacobian[:3]
+        out -= skew @ terms.jacobian[3:]
+        return terms.position_in_world + offsets, out
 
     def gravity_torques(self) -> FloatArray:
         """Generalized gravity at the last updated q, joint rows, controller joint order."""

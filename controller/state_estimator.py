@@ -121,7 +121,7 @@ class BaseStateEstimator:
         joint_positions: FloatArray,
         joint_velocities: FloatArray,
         stance: Sequence[str],
-        loads: Sequence[float],
+        loads: npt.ArrayLike,
     ) -> BaseState:
         """Estimate the base state of this tick.
 
@@ -132,6 +132,7 @@ class BaseStateEstimator:
             stance: Feet in contact (as the controller decided at the previous tick).
             loads: Normal load of each foot's ankle sensor (N), for the weights.
         """
+        load = np.asarray(loads, dtype=np.float64)
         gyro = self._gyro(gyro_in_imu)
         accel = self._accel(accel_in_imu)
         self.attitude.update(gyro, accel)
@@ -165,7 +166,7 @@ class BaseStateEstimator:
                 anchor = self.position + p_rel
                 anchor[2] = 0.0
                 self._anchors[foot] = anchor
-            weights.append(max(float(loads[i]), 1.0))
+            weights.append(max(float(load[i]), 1.0))
             positions.append(self._anchors[foot] - p_rel)
             velocities.append(-v_rel)
         if weights:

@@ -7,9 +7,9 @@ Per tick, :meth:`Walker.step`:
    control of the ZMP, swing trajectories);
 3. decides which feet are in contact: a foot is a stance foot of the QP when the plan has it
    on the ground *and* its ankle sensor is loaded (``contact_force``), or when it has been
-   planned on the ground for longer than ``touchdown_timeout``; a foot planned in the air is
-   a swing foot (early touch-downs are accepted in the last ``early_touchdown`` share of a
-   swing);
+   planned on the ground for longer than ``touchdown_timeout``; until then a late foot is
+   lowered at ``landing_speed`` over its landing point; a foot planned in the air is a swing
+   foot (early touch-downs are accepted in the last ``early_touchdown`` share of a swing);
 4. turns the references into desired accelerations:
 
    * horizontal CoM by DCM feedback (the stabilizer): with
@@ -123,8 +123,9 @@ class Walker:
         initial_com_in_world: CoM (x, y) at rest at the start, default over the feet.
     """
 
-    touchdown_timeout = 0.05  # s a planned stance waits for the ankle sensor's load
+    touchdown_timeout = 0.15  # s a planned stance waits for the ankle sensor's load
     early_touchdown = 0.85  # share of a swing after which a loaded foot is a stance foot
+    landing_speed = 0.05  # m/s, descent of a foot that is late to touch down
 
     def __init__(
         self,
@@ -163,6 +164,7 @@ class Walker:
         self._zmp_meas = np.zeros(2)
         self._swing_acc = {foot: np.zeros(6) for foot in FOOT_NAMES}
         self._mu_default = {foot: gait.mu_nominal for foot in FOOT_NAMES}
+        self._landing_velocity = np.array([0.0, 0.0, -self.landing_speed])
 
     # -- contacts --------------------------------------------------------------------------
 
@@ -271,11 +273,19 @@ class Walker:
             target = sample.left_foot if foot == "left" else sample.right_foot
             terms = m.frames[foot]
             a = self._swing_acc[foot]
-            a[:3] = (
-                target.linear_acceleration_in_world
-                + g_sw.kp * (target.position_in_world - terms.position_in_world)
-                + g_sw.kd * (target.linear_velocity_in_world - terms.velocity[:3])
-            )
+            if target.in_contact:
+                # Late touch-down: keep the foot over its landing point and lower it at
+                # landing_speed until its ankle sensor feels the floor.
+                v_des = self._landing_velocity
+                a[:3] = g_sw.kp * (target.position_in_world - terms.position_in_world)
+                a[2] = 0.0
+                a[:3] += g_sw.kd * (v_des - terms.velocity[:3])
+            else:
+                a[:3] = (
+                    target.linear_acceleration_in_world
+                    + g_sw.kp * (target.position_in_world - terms.position_in_world)
+                    + g_sw.kd * (target.linear_velocity_in_world - terms.velocity[:3])
+                )
             rot_err = pin.log3(_yaw_rotation(target.yaw_in_world) @ terms.rotation_to_world.T)
             a[3:] = (
                 target.angular_acceleration_in_world

@@ -197,7 +197,7 @@ class WholeBodyQP:
         st = self._structure(stance)
         nv = m.nv
         s = cfg.qp.force_scale
-        jv = m.joint_v_index  # controller joint i -> velocity index
+        jv = m.joint_v_select  # controller joints -> velocity indices (a slice if contiguous)
         jc = st.jc
         for k, foot in enumerate(stance):
             jc[12 * k : 12 * (k + 1)] = m.corner_jacobians(foot)[1]
@@ -208,9 +208,12 @@ class WholeBodyQP:
         gv = g[:nv]
         trunk = m.frames["trunk"]
         jt = trunk.jacobian[3:]
+        jcom = m.com_jacobian
         w = cfg.com.weight
-        Hv[:] = (w * m.com_jacobian.T) @ m.com_jacobian
-        gv[:] = (-w * m.com_jacobian.T) @ (tasks.com_acceleration - m.com_drift)
+        np.matmul(jcom.T, jcom, out=Hv)
+        Hv *= w
+        np.matmul(jcom.T, tasks.com_acceleration - m.com_drift, out=gv)
+        gv *= -w
         w = cfg.trunk.weight
         Hv += (w * jt.T) @ jt
         gv -= (w * jt.T) @ (tasks.trunk_angular_acceleration - trunk.drift[3:])
@@ -222,20 +225,22 @@ class WholeBodyQP:
                 gv -= (w * terms.jacobian.T) @ (acc - terms.drift)
         # Posture: joint accelerations; a small regularization of every acceleration.
         w = cfg.posture.weight
-        Hv[jv, jv] += w
+        diag = Hv.reshape(-1)[:: nv + 1]
+        diag[jv] += w
+        diag += cfg.acceleration_weight
         gv[jv] -= w * tasks.posture_acceleration
-        Hv.flat[:: nv + 1] += cfg.acceleration_weight
-        H.flat[nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
+        H.reshape(-1)[nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
 
         # --- equalities: floating-base dynamics, stance feet at rest ------------------------
         A, b = st.A, st.b
         A[:6, :nv] = m.M[:6]
-        A[:6, nv:] = -s * jc[:, :6].T
-        b[:6] = -m.h[:6]
+        np.multiply(jc[:, :6].T, -s, out=A[:6, nv:])
+        np.negative(m.h[:6], out=b[:6])
+        damping = cfg.stance_damping
         for k, foot in enumerate(stance):
             terms = m.frames[foot]
             A[6 + 6 * k : 12 + 6 * k, :nv] = terms.jacobian
-            b[6 + 6 * k : 12 + 6 * k] = -cfg.stance_damping * terms.velocity - terms.drift
+            b[6 + 6 * k : 12 + 6 * k] = -damping * terms.velocity - terms.drift
 
         # --- inequalities: cones (mu per foot), torque limits -------------------------------
         C, lo, hi = st.C, st.lo, st.hi
@@ -246,7 +251,7 @@ class WholeBodyQP:
             C[st.mu_rows[k], st.mu_col[k]] = -mu * self._cone_factor * s
         r = st.n_cone
         C[r:, :nv] = m.M[jv]
-        C[r:, nv:] = -s * jc[:, jv].T
+        np.multiply(jc[:, jv].T, -s, out=C[r:, nv:])
         h_a = m.h[jv]
         np.subtract(-m.torque_limits, h_a, out=lo[r:])
         np.subtract(m.torque_limits, h_a, out=hi[r:])
@@ -273,20 +278,28 @@ class WholeBodyQP:
         H, g, A, b, C, lo, hi = st.H, st.g, st.A, st.b, st.C, st.lo, st.hi
         solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         if st.qp is not None and st.solved_once and qp_cfg.warm_start:
-            st.qp.update(H, g, A, b, C, lo, hi)
+            st.qp.update(H, g, A, b, C, lo, hi, update_preconditioner=False)
             st.qp.solve()
             if st.qp.results.info.status == solved and np.all(np.isfinite(st.qp.results.x)):
                 return st.qp.results.x, int(st.qp.results.info.iter), True
             logger.debug("warm-started QP failed (%s); retrying cold", st.qp.results.info.status)
         # Cold start: a fresh solver object (proxsuite 0.8.0 must not be told to warm start
         # before its first solve).
-        qp = proxsuite.proxqp.dense.QP(st.n, st.n_eq, st.n_in)
+        backend = (
+            proxsuite.proxqp.dense.DenseBackend.PrimalLDLT
+            if qp_cfg.backend == "primal_ldlt"
+            else proxsuite.proxqp.dense.DenseBackend.PrimalDualLDLT
+        )
+        qp = proxsuite.proxqp.dense.QP(
+            st.n, st.n_eq, st.n_in, False, proxsuite.proxqp.dense.HessianType.Dense, backend
+        )
         qp.settings.eps_abs = qp_cfg.eps_abs
         qp.settings.eps_rel = qp_cfg.eps_rel
         qp.settings.max_iter = qp_cfg.max_iter
+        qp.settings.max_iter_in = qp_cfg.max_iter_in
         qp.settings.verbose = False
         qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-        qp.init(H, g, A, b, C, lo, hi)
+        qp.init(H, g, A, b, C, lo, hi, compute_preconditioner=qp_cfg.preconditioner)
         qp.solve()
         st.qp = qp
         if qp.results.info.status == solved and np.all(np.isfinite(qp.results.x)):

@@ -40,7 +40,7 @@ def _common_parser() -> argparse.ArgumentParser:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from slipwalk.commands import bench, config_cmd, estimate, example_log
+    from slipwalk.commands import bench, config_cmd, estimate, example_log, walk
 
     parser = argparse.ArgumentParser(
         prog="slipwalk",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     common = _common_parser()
-    for module in (estimate, example_log, config_cmd, bench):
+    for module in (walk, estimate, example_log, config_cmd, bench):
         module.add_parser(sub, common)
     return parser
 
@@ -66,7 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _setup_logging(args.verbose, args.quiet)
     try:
-        settings = load_config(Settings, args.config, args.overrides)
+        config = args.config or getattr(args, "default_config", None)
+        settings = load_config(Settings, config, args.overrides)
         status: int = args.run(args, settings)
     except UserError as exc:
         print(f"slipwalk: error: {exc}", file=sys.stderr)  # noqa: T201

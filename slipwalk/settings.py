@@ -14,6 +14,8 @@ from estimation.config import EstimatorConfig, LogConfig
 from estimation.state_config import AttitudeConfig, ComEstimatorConfig
 from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 from slipwalk.config import config_section, setting
+from slipwalk.metrics_config import MetricsConfig
+from slipwalk.run_config import RunConfig
 
 __all__ = ["Settings"]
 
@@ -43,4 +45,8 @@ class Settings:
     gait: GaitConfig = setting(default_factory=GaitConfig, unit="-", doc="the walk")
     controller: ControllerConfig = setting(
         default_factory=ControllerConfig, unit="-", doc="whole-body controller"
+    )
+    run: RunConfig = setting(default_factory=RunConfig, unit="-", doc="one closed-loop run")
+    metrics: MetricsConfig = setting(
+        default_factory=MetricsConfig, unit="-", doc="slip events and prediction metrics"
     )

@@ -1,0 +1,228 @@
+r"""Configuration of the reactions to slip (section ``[reactions]``).
+
+:class:`ReactionsConfig` gathers what the walker does with the slip predictor's output
+(:mod:`estimation.slip_predictor`): ``[reactions.governor]`` (:class:`GovernorConfig`) slows
+the gait down while a stance foot is flagged and speeds it back up, with hysteresis, once the
+flags stop; ``[reactions.plan_check]`` (:class:`PlanCheckConfig`) checks the friction a plan
+needs against the estimated coefficient before the plan is executed. Both are implemented in
+:mod:`controller.slip_governor`, whose docstring gives the maths.
+
+The slow-down level :math:`\sigma \in [\sigma_{min}, 1]` (1: the nominal gait) maps to the
+gait as
+
+.. math::
+    T_{ss}(\sigma) = T_{ss,0} / \sigma^{a}, \quad
+    L(\sigma) = L_0 \, \sigma^{b}, \quad
+    r(\sigma) = r_0 + (1 - \sigma)(r_{max} - r_0),
+
+with the nominal single support :math:`T_{ss,0}`, step vector :math:`L_0` and double-support
+ratio :math:`r_0` taken from the footstep plan, :math:`a` = ``single_support_exponent``,
+:math:`b` = ``step_length_exponent``, :math:`r_{max}` = ``double_support_ratio_max``.
+
+Units: SI (s, m); sigma, factors, ratios and friction coefficients are dimensionless.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Literal
+
+from slipwalk.config import config_section, load_config, setting
+from slipwalk.errors import FieldError
+
+__all__ = [
+    "GovernorConfig",
+    "PlanCheckConfig",
+    "PlanCheckWindow",
+    "ReactionsConfig",
+    "ReactionsFile",
+    "load_reactions_config",
+]
+
+PlanCheckWindow = Literal["after_lead_time", "whole_horizon"]
+
+
+@config_section
+class GovernorConfig:
+    """Slip governor: attack on flagged stance feet, release with hysteresis, sigma -> gait.
+
+    The defaults are for the nominal SURALP-like walk (0.9 s steps, replan lead time 1.2 s):
+    an edit of the plan shows in the ZMP reference 1.2 s later at the earliest, so the
+    governor attacks at most once per nominal step (``attack_interval``) and waits a little
+    more than two steps without any flag before it speeds up again (``release_time``).
+    """
+
+    sigma_min: float = setting(
+        0.4,
+        unit="1",
+        doc="lowest slow-down level (at 0.4 with the defaults: 1.8 s swings, 8 cm steps, "
+        "38 % double support, 12 % of the nominal speed)",
+        gt=0.0,
+        le=1.0,
+    )
+    trigger_time: float = setting(
+        0.02,
+        unit="s",
+        doc="debounce: a stance foot must be flagged (tends_to_slip or slipping) without "
+        "interruption for this long before the governor attacks",
+        ge=0.0,
+    )
+    attack_factor: float = setting(
+        0.8,
+        unit="1",
+        doc="sigma is multiplied by this at an attack on tends_to_slip",
+        gt=0.0,
+        lt=1.0,
+    )
+    slip_attack_factor: float = setting(
+        0.6,
+        unit="1",
+        doc="sigma is multiplied by this at an attack while a triggered foot is slipping "
+        "(<= attack_factor: harder)",
+        gt=0.0,
+        lt=1.0,
+    )
+    attack_interval: float = setting(
+        0.9,
+        unit="s",
+        doc="at most one attack per this interval (an edit acts only after the plan's "
+        "replan lead time: attacking faster would pile up slow-downs before the first shows)",
+        gt=0.0,
+    )
+    release_time: float = setting(
+        2.0,
+        unit="s",
+        doc="hysteresis: sigma rises only after this long with no flag on any stance foot "
+        "(any flagged tick, even a burst shorter than trigger_time, restarts the wait)",
+        ge=0.0,
+    )
+    release_step: float = setting(
+        0.1, unit="1", doc="sigma rises by this at each release (capped at 1)", gt=0.0, le=1.0
+    )
+    release_interval: float = setting(
+        0.9, unit="s", doc="time between two releases while no flag comes", gt=0.0
+    )
+    single_support_exponent: float = setting(
+        1.0,
+        unit="1",
+        doc="a in T_ss(sigma) = T_ss0 / sigma^a (longer swings when slower)",
+        ge=0.0,
+        le=4.0,
+    )
+    step_length_exponent: float = setting(
+        1.0,
+        unit="1",
+        doc="b in L(sigma) = L0 * sigma^b (shorter steps when slower; the whole step vector "
+        "relative to the neutral placement is scaled)",
+        ge=0.0,
+        le=4.0,
+    )
+    double_support_ratio_max: float = setting(
+        0.5,
+        unit="1",
+        doc="r_max in r(sigma) = r0 + (1 - sigma) (r_max - r0): the double-support share the "
+        "ratio tends to as sigma -> 0 (at sigma_min it is r0 + (1 - sigma_min)(r_max - r0)); "
+        ">= the plan's r0",
+        ge=0.0,
+        lt=1.0,
+    )
+    log_interval: float = setting(
+        1.0,
+        unit="s",
+        doc="changes of sigma are logged (INFO) at most once per this much walk time; the "
+        "others are counted and reported with the next message",
+        ge=0.0,
+    )
+
+    def _check(self) -> None:
+        if self.slip_attack_factor > self.attack_factor:
+            raise FieldError(
+                "slip_attack_factor",
+                self.slip_attack_factor,
+                f"a factor <= attack_factor = {self.attack_factor:g} (a slip attacks at least "
+                "as hard as a tendency to slip)",
+            )
+
+
+@config_section
+class PlanCheckConfig:
+    """Plan check: the friction a plan needs under the cart-table model, against the estimate.
+
+    Required friction of a plan: the peak of :math:`|\\ddot c_{xy}| / g` of the preview
+    controller's CoM simulated forward over the plan's ZMP reference (see
+    :mod:`controller.slip_governor`). A plan passes if that peak is at most
+    ``mu_estimate - margin``.
+    """
+
+    horizon: float = setting(
+        5.0,
+        unit="s",
+        doc="the CoM is simulated this far ahead of now (> the plan's replan lead time; 5 s "
+        "cover 4 steps after the 1.2 s lead at sigma = 1, 1.3 steps at sigma = 0.4)",
+        gt=0.0,
+        le=60.0,
+    )
+    window: PlanCheckWindow = setting(
+        "after_lead_time",
+        unit="-",
+        doc='"after_lead_time": the peak is taken over [now + lead, now + horizon], the part '
+        'an edit of the plan can change; "whole_horizon": over [now, now + horizon]',
+    )
+    margin: float = setting(
+        0.05,
+        unit="1",
+        doc="default margin: a plan passes if its required friction <= mu_estimate - margin "
+        "(covers what the cart-table model leaves out: swing-leg inertia, angular momentum, "
+        "the stabilizer's feedback, the error of the estimate)",
+        ge=0.0,
+    )
+    shrink_factor: float = setting(
+        0.85,
+        unit="1",
+        doc="a failing plan is re-checked at sigma * shrink_factor, then again, until it passes "
+        "or sigma_min is reached (at most 1 + ceil(log(sigma_min) / log(shrink_factor)) "
+        "evaluations)",
+        gt=0.0,
+        lt=1.0,
+    )
+    raise_margin: float = setting(
+        0.01,
+        unit="1",
+        doc="hysteresis of the recovery: the speed limit set by the check is raised one notch "
+        "(sigma / shrink_factor) only if that faster plan passes with this much more margin",
+        ge=0.0,
+    )
+
+
+@config_section
+class ReactionsConfig:
+    """Reactions of the walker to predicted slip (``[reactions]``)."""
+
+    governor: GovernorConfig = setting(
+        default_factory=GovernorConfig, unit="-", doc="the slip governor (slow-down level)"
+    )
+    plan_check: PlanCheckConfig = setting(
+        default_factory=PlanCheckConfig,
+        unit="-",
+        doc="the friction check of a plan against the estimated coefficient",
+    )
+
+
+@config_section
+class ReactionsFile:
+    """A reactions file: one ``[reactions]`` table (``configs/reactions/*.toml``)."""
+
+    reactions: ReactionsConfig = setting(
+        default_factory=ReactionsConfig, unit="-", doc="the reactions to slip"
+    )
+
+
+def load_reactions_config(path: str | Path, overrides: Sequence[str] = ()) -> ReactionsConfig:
+    """Read the ``[reactions]`` table of a TOML file, with ``reactions.key=value`` overrides.
+
+    Raises:
+        slipwalk.errors.ConfigError: unknown key, wrong type, out-of-range value.
+        slipwalk.errors.InputFileError: the file is missing.
+    """
+    return load_config(ReactionsFile, path, tuple(overrides)).reactions

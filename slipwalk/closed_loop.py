@@ -1,0 +1,217 @@
+"""One closed-loop walk: the simulator, the robot's estimators and the walker, tick by tick.
+
+:class:`ClosedLoop` owns a :class:`~sim.world.World` and everything that runs on the robot:
+the base state estimator (IMU attitude and leg odometry, or the simulator's truth with
+``controller.base_state = "ground_truth"``), one slip predictor per foot and the
+:class:`~controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
+sensor readings, then one physics step, and returns both sides for logging. Ground truth
+never reaches the controller (except with the documented ``ground_truth`` base option).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pybullet as pb
+
+from controller.footsteps import Footstep, Side
+from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.state_estimator import BaseStateEstimator, HoldLastValid
+from controller.walker import BaseState, Walker, WalkerOutput
+from estimation.attitude import AttitudeEstimator
+from estimation.slip_predictor import FootSlipPredictor
+from sim.readings import GroundTruth, SensorReading
+from sim.world import World
+from slipwalk.errors import UserError
+from slipwalk.settings import Settings
+
+__all__ = ["ClosedLoop", "ControlInputs", "perturb_masses"]
+
+logger = logging.getLogger(__name__)
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass
+class ControlInputs:
+    """The sensor readings as the controller uses them: dropouts replaced by the last valid
+    value (the walker's :class:`~controller.walker.WalkerReading`)."""
+
+    time: float
+    joint_positions: FloatArray
+    joint_velocities: FloatArray
+    ankle_wrench_in_foot: FloatArray
+
+
+def perturb_masses(world: World, relative_std: float, rng: np.random.Generator) -> FloatArray:
+    """Scale the mass and inertia of every simulated link by ``1 + N(0, relative_std)``.
+
+    The controller keeps the nominal model: this is the model error of the acceptance tests.
+    Returns the factors applied (base first, then the links in PyBullet order).
+    """
+    cid, body = world.client, world.body
+    n = pb.getNumJoints(body, physicsClientId=cid)
+    factors = np.clip(1.0 + relative_std * rng.standard_normal(n + 1), 0.5, 1.5)
+    for link in range(-1, n):
+        info = pb.getDynamicsInfo(body, link, physicsClientId=cid)
+        mass, inertia = info[0], info[2]
+        if mass <= 0.0:
+            continue
+        f = float(factors[link + 1])
+        pb.changeDynamics(
+            body,
+            link,
+            mass=mass * f,
+            localInertiaDiagonal=[i * f for i in inertia],
+            physicsClientId=cid,
+        )
+    return factors
+
+
+class ClosedLoop:
+    """A walk in simulation (see the module docstring).
+
+    Args:
+        settings: The resolved configuration.
+        gui: Open PyBullet's GUI.
+        urdf_dir: Where to write the robot's URDF (default: a temporary folder).
+    """
+
+    def __init__(self, settings: Settings, *, gui: bool = False, urdf_dir: Path | None = None):
+        self.settings = settings
+        s = settings
+        if abs(s.gait.dt_control - s.sim.dt_physics) > 1e-12:
+            raise UserError(
+                f"gait.dt_control = {s.gait.dt_control:g} s and sim.dt_physics = "
+                f"{s.sim.dt_physics:g} s must be equal (one control tick per physics step)"
+            )
+        sim_cfg = replace(s.sim, gui=True) if gui else s.sim
+        seed = s.run.seed
+        self.world = World(s.robot, s.floor, s.sensors, sim_cfg, seed=seed, urdf_dir=urdf_dir)
+        d = self.world.description
+        self.description = d
+        if s.run.mass_perturbation > 0.0:
+            rng = np.random.default_rng([seed, 2])
+            self.mass_factors = perturb_masses(self.world, s.run.mass_perturbation, rng)
+        else:
+            self.mass_factors = np.ones(1)
+        self.reading, self.truth = self.world.reset()
+        self.model = RobotModel(
+            str(d.urdf_path),
+            d.joint_names,
+            sole_length=d.sole_size[0],
+            sole_width=d.sole_size[1],
+            torque_limits=d.torque_limits,
+        )
+        self._jq = HoldLastValid(d.n_joints)
+        self._jv = HoldLastValid(d.n_joints)
+        self._wrench = HoldLastValid((2, 6))
+        self.inputs = self._inputs(self.reading)
+        x0, y0 = s.sim.initial_base_xy
+        self.ground_truth_base = s.controller.base_state == "ground_truth"
+        self.estimator = BaseStateEstimator(
+            self.model,
+            AttitudeEstimator.from_config(s.attitude),
+            imu_frame=d.imu_link,
+            initial_base_position_in_world=(x0, y0, 0.0),
+            initial_yaw=s.sim.initial_yaw,
+            dt=s.sim.dt_physics,
+        )
+        self.stance: tuple[str, ...] = FOOT_NAMES
+        base = self._base()
+        q, v = self.model.pack_state(
+            base.position_in_world,
+            base.quaternion_xyzw,
+            base.linear_velocity_in_world,
+            base.angular_velocity_in_world,
+            self.inputs.joint_positions,
+            self.inputs.joint_velocities,
+        )
+        self.model.update(q, v)
+        feet = []
+        for foot in FOOT_NAMES:
+            terms = self.model.frames[foot]
+            p = terms.position_in_world
+            yaw = math.atan2(terms.rotation_to_world[1, 0], terms.rotation_to_world[0, 0])
+            side: Side = "left" if foot == "left" else "right"
+            feet.append(Footstep(side, float(p[0]), float(p[1]), yaw))
+        self.walker = Walker(
+            self.model,
+            s.gait,
+            s.controller,
+            feet[0],
+            feet[1],
+            d.standing_joint_positions,
+            ankle_height=abs(d.ankle_in_foot[0][2]),
+            initial_com_in_world=self.model.com[:2].copy(),
+        )
+        self.predictors = [
+            FootSlipPredictor(replace(s.estimator, foot_mass=d.foot_masses[i])) for i in range(2)
+        ]
+        self.control_us = 0.0
+        self.physics_us = 0.0
+        self.output: WalkerOutput | None = None
+
+    def _inputs(self, reading: SensorReading) -> ControlInputs:
+        return ControlInputs(
+            reading.time,
+            self._jq(reading.joint_positions),
+            self._jv(reading.joint_velocities),
+            self._wrench(reading.ankle_wrench_in_foot),
+        )
+
+    def _base(self) -> BaseState:
+        r, truth = self.reading, self.truth
+        estimate = self.estimator.update(
+            r.imu_angular_velocity_in_imu,
+            r.imu_specific_force_in_imu,
+            self.inputs.joint_positions,
+            self.inputs.joint_velocities,
+            self.stance,
+            self.inputs.ankle_wrench_in_foot[:, 2],
+        )
+        if self.ground_truth_base:
+            return BaseState(
+                truth.base_position_in_world,
+                truth.base_orientation_in_world,
+                truth.base_linear_velocity_in_world,
+                truth.base_angular_velocity_in_world,
+            )
+        return estimate
+
+    def _predict(self) -> None:
+        """The paper's slip predictor on each foot's ankle F/T and accelerometer.
+
+        The ankle sensor reports the foot's wrench on the leg; the predictor takes the
+        force applied to the foot (the paper's F_t), so the tangential signs flip.
+        """
+        r = self.reading
+        for i, p in enumerate(self.predictors):
+            w = r.ankle_wrench_in_foot[i]
+            a = r.foot_specific_force_in_foot[i]
+            p.update(-w[0], -w[1], w[2], a[0], a[1])
+
+    def tick(self) -> tuple[SensorReading, GroundTruth, WalkerOutput]:
+        """One control tick on the current readings, then one physics step."""
+        t0 = time.perf_counter()
+        self.inputs = self._inputs(self.reading)
+        base = self._base()
+        self._predict()
+        out = self.walker.step(self.inputs, base)
+        self.stance = out.stance
+        t1 = time.perf_counter()
+        self.reading, self.truth = self.world.step(out.torques)
+        t2 = time.perf_counter()
+        self.control_us = (t1 - t0) * 1e6
+        self.physics_us = (t2 - t1) * 1e6
+        self.output = out
+        return self.reading, self.truth, out
+
+    def close(self) -> None:
+        """Release the simulator."""
+        self.world.close()

@@ -1,0 +1,350 @@
+"""``slipwalk walk``: run one closed-loop walk, log every tick, write the metrics.
+
+Outputs in the run folder:
+
+* ``log/``: the per-tick run log (:mod:`slipwalk.runlog`; columns in ``log/schema.json``),
+  written in chunks as the run goes, so an interrupted run keeps what it logged;
+* ``metrics.json``: the figures of the run (:func:`walk_metrics`);
+* ``config.toml``: the resolved configuration.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.robot_model import FOOT_NAMES
+from controller.walker import WalkerOutput
+from controller.wbc import friction_cone_rows
+from slipwalk.closed_loop import ClosedLoop
+from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
+from slipwalk.progress import ProgressBar
+from slipwalk.runlog import Column, RunLogWriter, read_run_log
+from slipwalk.settings import Settings
+
+__all__ = ["log_columns", "run_walk", "walk_metrics"]
+
+logger = logging.getLogger(__name__)
+
+_FALLBACK_CODES = {"": 0, "hold": 1, "gravity": 2}
+
+
+def log_columns(n_axes: int) -> list[Column]:
+    """The columns of a walk log (see the README's "Run logs")."""
+    c = Column
+    cols = [
+        c("t", (), "f8", "s", "simulation time at the start of the tick"),
+        c("fell", (), "?", "-", "ground truth: trunk height or tilt beyond the [sim] limits"),
+        c("control_us", (), "f4", "us", "wall time of the control tick (estimators, walker, QP)"),
+        c("physics_us", (), "f4", "us", "wall time of the physics step with the sensor read"),
+        c("qp_ok", (), "?", "-", "the whole-body QP was solved"),
+        c("qp_fallback", (), "i1", "-", "0 solved, 1 held the last torques, 2 gravity comp."),
+        c("qp_iterations", (), "i2", "1", "ProxQP iterations"),
+        c("qp_solve_us", (), "f4", "us", "time in ProxQP"),
+        c("phase", (), "i1", "-", "0 double support, 1 single support (plan)"),
+        c("step_index", (), "i2", "1", "index of the step being prepared or swung"),
+        c("finished", (), "?", "-", "the walk plan is finished"),
+        c("base_position", (3,), "f8", "m", "ground truth: root frame origin, world"),
+        c("base_orientation", (4,), "f8", "1", "ground truth: root frame quaternion (x,y,z,w)"),
+        c("base_velocity", (3,), "f8", "m/s", "ground truth: root frame velocity, world"),
+        c("com_position", (3,), "f8", "m", "ground truth: CoM, world"),
+        c("com_velocity", (3,), "f8", "m/s", "ground truth: CoM velocity, world"),
+        c("est_base_position", (3,), "f8", "m", "estimated root frame origin, world"),
+        c("est_base_velocity", (3,), "f8", "m/s", "estimated root frame velocity, world"),
+        c("est_com_position", (3,), "f8", "m", "estimated CoM (model at the estimated state)"),
+        c("com_reference", (3,), "f8", "m", "CoM reference of the preview controller"),
+        c("zmp_reference", (2,), "f8", "m", "ZMP reference from the footsteps"),
+        c("zmp_command", (2,), "f8", "m", "ZMP commanded by the DCM feedback"),
+        c("zmp_measured", (2,), "f8", "m", "ZMP from the ankle F/T sensors (NaN unloaded)"),
+        c(
+            "support_distance",
+            (),
+            "f8",
+            "m",
+            "signed distance of the measured ZMP inside the "
+            "planned support polygon (> 0 inside; NaN unloaded)",
+        ),
+    ]
+    for f in FOOT_NAMES:
+        cols += [
+            c(f"{f}.planned_stance", (), "?", "-", "the plan has the foot on the ground"),
+            c(f"{f}.stance", (), "?", "-", "the QP treats the foot as in contact"),
+            c(f"{f}.wrench", (6,), "f4", "N, N m", "ankle F/T: foot on leg, foot frame"),
+            c(f"{f}.foot_accel", (3,), "f4", "m/s^2", "foot accelerometer, foot frame"),
+            c(f"{f}.mu_qp", (), "f4", "1", "friction coefficient given to the QP"),
+            c(f"{f}.qp_force", (3,), "f4", "N", "QP contact force (sum of corners), world"),
+            c(
+                f"{f}.qp_cone_margin",
+                (),
+                "f4",
+                "N",
+                "min over corners of -(cone rows . f) "
+                "for the QP's mu (>= 0: inside); NaN out of stance",
+            ),
+            c(f"{f}.true_contact", (), "?", "-", "ground truth: the foot touches the floor"),
+            c(f"{f}.true_force", (3,), "f4", "N", "ground truth: contact force, world"),
+            c(f"{f}.true_normal_force", (), "f4", "N", "ground truth: F_N"),
+            c(f"{f}.true_tangential_force", (), "f4", "N", "ground truth: |F_t|"),
+            c(f"{f}.sliding_speed", (), "f4", "m/s", "ground truth: sole speed in the floor plane"),
+            c(f"{f}.true_mu", (), "f4", "1", "ground truth: Coulomb mu under the foot"),
+            c(f"{f}.true_mu_static", (), "f4", "1", "ground truth: static mu under the foot"),
+            c(f"{f}.sole_position", (3,), "f4", "m", "ground truth: sole centre, world"),
+            c(f"{f}.patch", (), "i2", "-", "floor patch under the sole centre (-1: base floor)"),
+            c(f"{f}.est_contact", (), "?", "-", "predictor: in contact (Step 2)"),
+            c(f"{f}.slip_detected", (), "?", "-", "predictor: the detector fired (Step 3)"),
+            c(f"{f}.state", (), "i1", "-", "predictor: 0 no_slip, 1 tends_to_slip, 2 slipping"),
+            c(
+                f"{f}.mu_estimate",
+                (),
+                "f4",
+                "1",
+                "predictor: Coulomb coefficient estimate "
+                "(mu_c; in the force domain F_c / F_N of the ankle sensor; min over axes)",
+            ),
+            c(f"{f}.est_c", (n_axes,), "f4", "N or 1", "predictor: F_c or mu_c per axis"),
+            c(f"{f}.est_s", (n_axes,), "f4", "N or 1", "predictor: F_s or mu_s per axis"),
+            c(f"{f}.est_st", (n_axes,), "f4", "N or 1", "predictor: F_st or mu_st per axis"),
+            c(f"{f}.est_suf", (n_axes,), "f4", "N or 1", "predictor: F_suf or mu_suf per axis"),
+        ]
+    return cols
+
+
+def _patch_index(patches: tuple[Any, ...], x: float, y: float) -> int:
+    for i, r in enumerate(patches):
+        if r.contains(x, y):
+            return i
+    return -1
+
+
+def _signed_distance(point: npt.NDArray[np.float64], polygon: npt.NDArray[np.float64]) -> float:
+    """Signed distance of a point inside a convex counter-clockwise polygon (> 0 inside)."""
+    best = math.inf
+    n = len(polygon)
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        edge = b - a
+        length = math.hypot(edge[0], edge[1])
+        if length == 0.0:
+            continue
+        # Left of the edge (inside for CCW) is positive.
+        d = (edge[0] * (point[1] - a[1]) - edge[1] * (point[0] - a[0])) / length
+        best = min(best, d)
+    return best
+
+
+class _Logger:
+    """Fills one log row per tick from the loop's state."""
+
+    def __init__(self, loop: ClosedLoop, writer: RunLogWriter) -> None:
+        self.loop = loop
+        self.writer = writer
+        self.buf = writer.buffers
+        self.patches = loop.world.floor.patches
+        self.facets = loop.settings.controller.cone_facets
+        self.coefficient = loop.settings.estimator.domain == "coefficient"
+        self.contact_threshold = loop.settings.estimator.contact_threshold
+
+    def write(self, t: float, out: WalkerOutput) -> None:
+        loop, b = self.loop, self.buf
+        k = self.writer.index
+        truth, reading = loop.truth, loop.reading
+        qp = out.qp
+        b["t"][k] = t
+        b["fell"][k] = truth.fallen
+        b["control_us"][k] = loop.control_us
+        b["physics_us"][k] = loop.physics_us
+        b["qp_ok"][k] = qp.ok
+        b["qp_fallback"][k] = _FALLBACK_CODES[qp.fallback]
+        b["qp_iterations"][k] = qp.iterations
+        b["qp_solve_us"][k] = qp.solve_us
+        b["phase"][k] = 0 if out.pattern.phase == "double_support" else 1
+        b["step_index"][k] = out.pattern.step_index
+        b["finished"][k] = out.pattern.finished
+        b["base_position"][k] = truth.base_position_in_world
+        b["base_orientation"][k] = truth.base_orientation_in_world
+        b["base_velocity"][k] = truth.base_linear_velocity_in_world
+        b["com_position"][k] = truth.com_position_in_world
+        b["com_velocity"][k] = truth.com_velocity_in_world
+        est = loop.estimator
+        b["est_base_position"][k] = est.position
+        b["est_base_velocity"][k] = est.velocity
+        b["est_com_position"][k] = loop.model.com
+        b["com_reference"][k] = out.pattern.com_position_in_world
+        b["zmp_reference"][k] = out.pattern.zmp_ref_in_world
+        b["zmp_command"][k] = out.zmp_command_in_world
+        zmp = out.zmp_measured_in_world
+        b["zmp_measured"][k] = zmp
+        if np.all(np.isfinite(zmp)):
+            polygon = loop.walker.pattern.support_polygon_in_world()
+            b["support_distance"][k] = _signed_distance(zmp, polygon)
+        else:
+            b["support_distance"][k] = np.nan
+        for i, f in enumerate(FOOT_NAMES):
+            ft = truth.feet[i]
+            b[f"{f}.planned_stance"][k] = f in out.pattern.stance_sides
+            in_stance = f in out.stance
+            b[f"{f}.stance"][k] = in_stance
+            b[f"{f}.wrench"][k] = reading.ankle_wrench_in_foot[i]
+            b[f"{f}.foot_accel"][k] = reading.foot_specific_force_in_foot[i]
+            mu = out.mu[f]
+            b[f"{f}.mu_qp"][k] = mu
+            forces = qp.forces.get(f)
+            if forces is not None:
+                b[f"{f}.qp_force"][k] = forces.sum(axis=0)
+                rows = friction_cone_rows(mu, self.facets)
+                b[f"{f}.qp_cone_margin"][k] = float(np.min(-(forces @ rows.T)))
+            else:
+                b[f"{f}.qp_force"][k] = 0.0 if not in_stance else np.nan
+                b[f"{f}.qp_cone_margin"][k] = np.nan
+            b[f"{f}.true_contact"][k] = ft.in_contact
+            b[f"{f}.true_force"][k] = ft.force_in_world
+            b[f"{f}.true_normal_force"][k] = ft.normal_force
+            b[f"{f}.true_tangential_force"][k] = ft.tangential_force
+            b[f"{f}.sliding_speed"][k] = ft.sliding_speed
+            b[f"{f}.true_mu"][k] = ft.mu
+            b[f"{f}.true_mu_static"][k] = ft.mu_static
+            p = ft.sole_position_in_world
+            b[f"{f}.sole_position"][k] = p
+            b[f"{f}.patch"][k] = _patch_index(self.patches, float(p[0]), float(p[1]))
+            pred = loop.predictors[i]
+            b[f"{f}.est_contact"][k] = pred.contact
+            b[f"{f}.slip_detected"][k] = pred.slip_detected
+            b[f"{f}.state"][k] = pred.state
+            mu_c = min(axis.f_c for axis in pred.axes)
+            if not self.coefficient:
+                mu_c /= max(float(reading.ankle_wrench_in_foot[i, 2]), self.contact_threshold)
+            b[f"{f}.mu_estimate"][k] = mu_c
+            for j, axis in enumerate(pred.axes):
+                b[f"{f}.est_c"][k, j] = axis.f_c
+                b[f"{f}.est_s"][k, j] = axis.f_s
+                b[f"{f}.est_st"][k, j] = axis.f_st
+                b[f"{f}.est_suf"][k, j] = axis.f_suf
+        self.writer.commit()
+
+
+def _duration(settings: Settings, loop: ClosedLoop) -> tuple[float, bool]:
+    """(simulated time to run, whether it ends when the walk finishes)."""
+    if settings.run.duration > 0.0:
+        return settings.run.duration, False
+    plan = loop.walker.pattern.plan
+    return plan.t_end + settings.run.settle_time, True
+
+
+def run_walk(
+    settings: Settings,
+    out_dir: str | Path,
+    *,
+    gui: bool = False,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Run one walk, writing ``log/``, ``metrics.json`` and ``config.toml`` in ``out_dir``.
+
+    An interruption (Ctrl-C) stops the loop; what was logged is kept, the metrics of the
+    part that ran are written (with ``"interrupted": true``) and the interrupt is re-raised.
+    """
+    out = prepare_out_dir(out_dir)
+    write_resolved_config(out, settings, "walk")
+    loop = ClosedLoop(settings, gui=gui, urdf_dir=out / "urdf")
+    n_axes = len(loop.predictors[0].axis_names)
+    duration, _ = _duration(settings, loop)
+    dt = settings.sim.dt_physics
+    n_ticks = round(duration / dt)
+    bar = (
+        ProgressBar(duration, "walk", enabled=progress if progress is not None else None)
+        if settings.run.progress
+        else ProgressBar(duration, enabled=False)
+    )
+    interrupted = False
+    fall_time: float | None = None
+    wall0 = time.perf_counter()
+    ticks = 0
+    with RunLogWriter(out / "log", log_columns(n_axes), settings.run.flush_every) as writer:
+        rows = _Logger(loop, writer)
+        try:
+            for _ in range(n_ticks):
+                t = loop.reading.time
+                _, _, output = loop.tick()
+                rows.write(t, output)
+                ticks += 1
+                if loop.truth.fallen and fall_time is None:
+                    fall_time = loop.truth.time
+                    logger.info("fall detected at t = %.3f s", fall_time)
+                if fall_time is not None and loop.truth.time - fall_time >= settings.run.fall_grace:
+                    break
+                bar.update(loop.truth.time, "FALLEN" if fall_time is not None else "")
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            bar.close()
+            wall = time.perf_counter() - wall0
+            qp_failures = loop.walker.qp.failures
+            loop.close()
+    log = read_run_log(out / "log")
+    metrics = walk_metrics(log, settings, wall_seconds=wall, qp_failures=qp_failures)
+    metrics["interrupted"] = interrupted
+    metrics["ticks"] = ticks
+    write_json(out / "metrics.json", metrics)
+    if interrupted:
+        raise KeyboardInterrupt
+    return metrics
+
+
+def walk_metrics(
+    log: dict[str, npt.NDArray[Any]],
+    settings: Settings,
+    *,
+    wall_seconds: float,
+    qp_failures: int,
+) -> dict[str, Any]:
+    """The figures of ``metrics.json`` from a walk log (see the README's metrics table)."""
+    from slipwalk.metrics import compute_metrics
+
+    base = compute_metrics(log, settings.metrics, path_direction=settings.run.path_direction)
+    control = log["control_us"].astype(np.float64)
+    sim_time = float(len(log["t"]) * settings.sim.dt_physics)
+    stance_any = np.zeros(len(log["t"]), dtype=bool)
+    leave = 0
+    stance_ticks = 0
+    for f in FOOT_NAMES:
+        st = log[f"{f}.stance"] & log[f"{f}.true_contact"]
+        stance_any |= log[f"{f}.stance"]
+        fn = log[f"{f}.true_normal_force"].astype(np.float64)
+        ftan = log[f"{f}.true_tangential_force"].astype(np.float64)
+        mu = log[f"{f}.mu_qp"].astype(np.float64)
+        loaded = st & (fn > 1.0)
+        stance_ticks += int(np.count_nonzero(loaded))
+        leave += int(np.count_nonzero(loaded & (ftan > mu * fn * (1 + 1e-6))))
+    margins = np.concatenate([log[f"{f}.qp_cone_margin"] for f in FOOT_NAMES])
+    margins = margins[np.isfinite(margins)]
+    single = (log["phase"] == 1) & np.isfinite(log["support_distance"])
+    zmp_err = np.linalg.norm(log["zmp_measured"] - log["zmp_reference"], axis=1)
+    zmp_err_single = zmp_err[single & np.isfinite(zmp_err)]
+    metrics: dict[str, Any] = {
+        **base,
+        "qp_failures": int(qp_failures),
+        "qp_solved_share": float(np.mean(log["qp_ok"])) if len(control) else None,
+        "tick_us_median": float(np.median(control)) if len(control) else None,
+        "tick_us_p99": float(np.percentile(control, 99)) if len(control) else None,
+        "physics_us_median": float(np.median(log["physics_us"])) if len(control) else None,
+        "real_time_factor": sim_time / wall_seconds if wall_seconds > 0 else None,
+        "qp_cone_violations": int(np.count_nonzero(margins < -1e-3)),
+        "qp_cone_min_margin_n": float(margins.min()) if margins.size else None,
+        "sim_force_outside_cone_share": leave / stance_ticks if stance_ticks else None,
+        "zmp_inside_support_share_single": float(np.mean(log["support_distance"][single] > 0))
+        if np.any(single)
+        else None,
+        "zmp_min_support_distance_m_single": float(np.min(log["support_distance"][single]))
+        if np.any(single)
+        else None,
+        "zmp_error_m_rms_single": float(np.sqrt(np.mean(zmp_err_single**2)))
+        if zmp_err_single.size
+        else None,
+        "zmp_error_m_max_single": float(np.max(zmp_err_single)) if zmp_err_single.size else None,
+    }
+    return metrics
