@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/slipwalk estimate examples/synthetic_foot.csv --out $(DEMO_OUT)
+	$(BIN)/slipwalk walk --out $(DEMO_OUT)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

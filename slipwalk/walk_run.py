@@ -325,8 +325,23 @@ def walk_metrics(
     single = (log["phase"] == 1) & np.isfinite(log["support_distance"])
     zmp_err = np.linalg.norm(log["zmp_measured"] - log["zmp_reference"], axis=1)
     zmp_err_single = zmp_err[single & np.isfinite(zmp_err)]
+    # Walking speed: base displacement along the path between the first lift-off and the
+    # last touch-down (the standing phases at the start and the end left out).
+    single_idx = np.flatnonzero(log["phase"] == 1)
+    walking_speed = None
+    if single_idx.size >= 2:
+        i0, i1 = int(single_idx[0]), int(single_idx[-1])
+        if log["fell"][: i1 + 1].any():
+            i1 = int(np.argmax(log["fell"]))
+        direction = np.asarray(settings.run.path_direction, dtype=np.float64)
+        direction /= np.linalg.norm(direction)
+        dt_walk = float(log["t"][i1] - log["t"][i0])
+        if dt_walk > 0.0:
+            shift = log["base_position"][i1, :2] - log["base_position"][i0, :2]
+            walking_speed = float(shift @ direction) / dt_walk
     metrics: dict[str, Any] = {
         **base,
+        "walking_speed_mps": walking_speed,
         "qp_failures": int(qp_failures),
         "qp_solved_share": float(np.mean(log["qp_ok"])) if len(control) else None,
         "tick_us_median": float(np.median(control)) if len(control) else None,

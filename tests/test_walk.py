@@ -1,0 +1,167 @@
+"""Closed-loop walks in PyBullet on sensors only (controller, estimators, simulator together).
+
+The default suite runs one short walk (4 steps and a stop, with sensor noise and 2 % model
+error); the acceptance runs of issue 4 (20 steps, 10 seeds; a 90-degree turn; side steps)
+are marked slow: ``pytest -m slow tests/test_walk.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.footsteps import FootstepPlan
+from controller.robot_model import FOOT_NAMES
+from slipwalk.cli import main
+from slipwalk.closed_loop import ClosedLoop
+from slipwalk.config import load_config
+from slipwalk.runlog import read_run_log
+from slipwalk.settings import Settings
+from slipwalk.walk_run import run_walk
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
+
+
+def _walk(tmp: Path, scenario: str, *overrides: str) -> tuple[dict, dict, Settings]:
+    settings = load_config(Settings, SCENARIOS / scenario, ["run.progress=false", *overrides])
+    metrics = run_walk(settings, tmp)
+    return metrics, read_run_log(tmp / "log"), settings
+
+
+def _final_midpoint(settings: Settings, log: dict) -> np.ndarray:
+    """Where the plan puts the midpoint of the feet at the end, from the logged start."""
+    left = log["left.sole_position"][0]
+    right = log["right.sole_position"][0]
+    from controller.footsteps import Footstep
+
+    plan = FootstepPlan.from_gait(
+        settings.gait,
+        Footstep("left", float(left[0]), float(left[1]), 0.0),
+        Footstep("right", float(right[0]), float(right[1]), 0.0),
+    )
+    fl, fr = plan.final_foot("left"), plan.final_foot("right")
+    return np.array([(fl.x_in_world + fr.x_in_world) / 2, (fl.y_in_world + fr.y_in_world) / 2])
+
+
+@pytest.fixture(scope="module")
+def short_walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, Settings, Path]:
+    out = tmp_path_factory.mktemp("walk")
+    metrics, log, settings = _walk(out, "stop.toml", "run.mass_perturbation=0.02", "run.seed=3")
+    return metrics, log, settings, out
+
+
+def test_short_walk_arrives_where_planned(short_walk) -> None:
+    metrics, log, settings, _ = short_walk
+    assert not metrics["fell"]
+    assert metrics["qp_failures"] == 0
+    # The robot ends over the planned final feet: the CoM within 3 cm of their midpoint
+    # (the sole tracking errors and the CoM's offset from the feet centre are ~1 cm).
+    target = _final_midpoint(settings, log)
+    np.testing.assert_allclose(log["com_position"][-1, :2], target, atol=0.03)
+    # On a mu = 0.8 floor, nothing slips.
+    assert metrics["slip_events"] == 0
+
+
+def test_qp_forces_stay_in_their_cones(short_walk) -> None:
+    """Every logged QP contact force satisfies the cone with the mu the QP was given."""
+    metrics, log, _, _ = short_walk
+    for foot in FOOT_NAMES:
+        margin = log[f"{foot}.qp_cone_margin"]
+        stance = log[f"{foot}.stance"]
+        assert np.all(np.isfinite(margin[stance]))
+        # ProxQP's absolute tolerance (1e-6 in units of 100 N) allows 1e-4 N.
+        assert np.all(margin[stance] >= -1e-3), margin[stance].min()
+    assert metrics["qp_cone_violations"] == 0
+    # The simulator's applied forces may leave the cone only where the foot's load is in
+    # transition; report, not assert 0 (see the README).
+    assert metrics["sim_force_outside_cone_share"] is not None
+
+
+def test_measured_zmp_inside_support_in_single_support(short_walk) -> None:
+    metrics, log, _, _ = short_walk
+    single = (log["phase"] == 1) & np.isfinite(log["support_distance"])
+    assert single.sum() > 1000
+    assert np.all(log["support_distance"][single] > 0.0)
+    assert metrics["zmp_error_m_rms_single"] < 0.05  # reported in the README
+
+
+def test_outputs_and_resolved_config(short_walk) -> None:
+    metrics, _, settings, out = short_walk
+    written = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "fell", "fall_time_s", "distance_m", "duration_s", "mean_speed_mps", "slip_events",
+        "slip_distance_m", "qp_failures", "tick_us_median", "tick_us_p99", "real_time_factor",
+    ):
+        assert key in written, key
+    assert load_config(Settings, out / "config.toml") == settings
+
+
+def test_interrupted_walk_keeps_what_it_logged(tmp_path: Path, monkeypatch) -> None:
+    settings = load_config(
+        Settings, SCENARIOS / "default.toml", ["run.progress=false", "run.flush_every=100"]
+    )
+    real_tick = ClosedLoop.tick
+    calls = {"n": 0}
+
+    def tick(self: ClosedLoop):
+        calls["n"] += 1
+        if calls["n"] == 351:
+            raise KeyboardInterrupt
+        return real_tick(self)
+
+    monkeypatch.setattr(ClosedLoop, "tick", tick)
+    with pytest.raises(KeyboardInterrupt):
+        run_walk(settings, tmp_path)
+    log = read_run_log(tmp_path / "log")
+    assert len(log["t"]) == 350  # every tick that ran, including the partial last chunk
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["interrupted"] is True and metrics["ticks"] == 350
+
+
+def test_walk_bad_configuration_is_exit_2(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("include = ['%s']\n[gait]\nstep_lenght = 0.3\n" % (SCENARIOS / "default.toml"))
+    assert main(["walk", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key 'gait.step_lenght'" in err and "did you mean 'gait.step_length'" in err
+
+
+# --------------------------------------------------------------------------------------------
+# Issue 4's acceptance, measured (slow)
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(10))
+def test_twenty_steps_straight_noise_and_model_error(tmp_path: Path, seed: int) -> None:
+    metrics, log, settings = _walk(
+        tmp_path, "default.toml", f"run.seed={seed}", "run.mass_perturbation=0.02"
+    )
+    assert settings.gait.n_steps == 20
+    assert not metrics["fell"]
+    step = settings.gait.single_support_duration / (1 - settings.gait.double_support_ratio)
+    assert settings.gait.step_length / step >= 0.2  # the nominal speed asked for
+    assert metrics["walking_speed_mps"] >= 0.2
+    assert metrics["qp_cone_violations"] == 0
+
+
+@pytest.mark.slow
+def test_turns_ninety_degrees_in_place(tmp_path: Path) -> None:
+    metrics, log, _ = _walk(tmp_path, "turn.toml", "run.mass_perturbation=0.02")
+    assert not metrics["fell"]
+    x, y, z, w = log["base_orientation"][-1]
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert abs(math.degrees(yaw) - 90.0) < 5.0
+    assert np.linalg.norm(log["com_position"][-1, :2] - log["com_position"][0, :2]) < 0.1
+
+
+@pytest.mark.slow
+def test_side_steps(tmp_path: Path) -> None:
+    metrics, log, settings = _walk(tmp_path, "lateral.toml", "run.mass_perturbation=0.02")
+    assert not metrics["fell"]
+    target = _final_midpoint(settings, log)
+    np.testing.assert_allclose(log["com_position"][-1, :2], target, atol=0.03)
