@@ -137,6 +137,8 @@ class _Structure:
         self.lo = np.full(n_in, -np.inf)
         self.hi = np.zeros(n_in)
         self.jc = np.zeros((3 * nc, nv))
+        self.posture_diag = np.zeros(0, dtype=np.intp)
+        self.accel_diag = np.zeros(0, dtype=np.intp)
         # Cone rows: for corner i, `facets` facet rows then one unilateral row.
         theta = 2.0 * np.pi * np.arange(facets) / facets
         self.mu_rows: list[npt.NDArray[np.intp]] = []  # facet rows of each foot
@@ -180,10 +182,17 @@ class WholeBodyQP:
 
     def _structure(self, stance: tuple[str, ...]) -> _Structure:
         st = self._structures.get(stance)
+        if st is not None:
+            self._posture_diag, self._accel_diag = st.posture_diag, st.accel_diag
         if st is None:
             m, cfg = self.model, self.config
             st = _Structure(stance, m.nv, m.n_joints, cfg.cone_facets, cfg.qp.force_scale)
             st.lo[st.unilateral_rows] = cfg.min_corner_force
+            # Flat indices of the diagonal entries of H for the joints and for all of v-dot.
+            joints = m.joint_v_index
+            st.posture_diag = joints * (st.n + 1)
+            st.accel_diag = np.arange(m.nv) * (st.n + 1)
+            self._posture_diag, self._accel_diag = st.posture_diag, st.accel_diag
             self._structures[stance] = st
         return st
 
@@ -225,9 +234,9 @@ class WholeBodyQP:
                 gv -= (w * terms.jacobian.T) @ (acc - terms.drift)
         # Posture: joint accelerations; a small regularization of every acceleration.
         w = cfg.posture.weight
-        diag = Hv.reshape(-1)[:: nv + 1]
-        diag[jv] += w
-        diag += cfg.acceleration_weight
+        # (H is C-contiguous, so its flat view writes through; Hv, a block of it, is not.)
+        H.reshape(-1)[self._posture_diag] += w
+        H.reshape(-1)[self._accel_diag] += cfg.acceleration_weight
         gv[jv] -= w * tasks.posture_acceleration
         H.reshape(-1)[nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
 

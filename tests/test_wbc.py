@@ -207,3 +207,25 @@ def test_bad_mu_is_an_error(standing: RobotModel) -> None:
     qp = WholeBodyQP(standing, ControllerConfig())
     with pytest.raises(ValueError, match="friction coefficient"):
         qp.solve(tasks(standing, mu=math.nan))
+
+
+def test_hessian_carries_the_posture_and_regularization(standing: RobotModel) -> None:
+    """The cost's Hessian is positive definite: posture weight on the joints' diagonal,
+    acceleration regularization on every acceleration, force regularization."""
+    m = standing
+    cfg = ControllerConfig()
+    qp = WholeBodyQP(m, cfg)
+    for stance in (("left", "right"), ("left",)):
+        qp.solve(tasks(m, stance=stance))
+        st = qp._structures[stance]
+        nv = m.nv
+        H = st.H
+        reg = cfg.acceleration_weight
+        jv = m.joint_v_index
+        # The base rows carry no posture; the joint rows do, on top of the task terms.
+        without = H.copy()
+        without[jv, jv] -= cfg.posture.weight
+        without[np.arange(nv), np.arange(nv)] -= reg
+        np.fill_diagonal(without[nv:, nv:], 0.0)
+        assert np.linalg.eigvalsh(without[:nv, :nv]).min() > -1e-9  # tasks alone: PSD
+        assert np.linalg.eigvalsh(H).min() >= 0.9 * min(reg, cfg.force_weight)
