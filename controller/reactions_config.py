@@ -37,6 +37,8 @@ __all__ = [
     "PlanCheckWindow",
     "ReactionsConfig",
     "ReactionsFile",
+    "SlipReactionConfig",
+    "TighteningConfig",
     "load_reactions_config",
 ]
 
@@ -196,9 +198,68 @@ class PlanCheckConfig:
 
 
 @config_section
+class TighteningConfig:
+    r"""The friction coefficient each foot's cones get in the whole-body QP.
+
+    .. math::
+        \mu_{QP} = \min\big(\mu_{nominal},\ \max(\mu_{floor},\ \hat\mu_{suf})\big),
+        \qquad \hat\mu_{suf} = \hat\mu_c - \mu_{ms}
+
+    with the predictor's sufficient friction (Eqs. 57, 61, coefficient domain): the band
+    below the Coulomb estimate in which the paper says the foot never slips, so the cones
+    keep the forces out of the tends-to-slip band. In ``oracle`` mode the true coefficient
+    under the foot replaces :math:`\hat\mu_c`.
+    """
+
+    floor: float = setting(
+        0.02,
+        unit="1",
+        doc="mu_QP never goes below this (a cone of zero would forbid walking)",
+        ge=0.0,
+    )
+
+
+@config_section
+class SlipReactionConfig:
+    """The immediate reaction to a detected slip of a stance foot."""
+
+    reanchor: bool = setting(
+        True,
+        unit="-",
+        doc="re-anchor the preview CoM reference on the measured CoM (bumpless), so that the "
+        "CoM task stops asking for the friction that just failed",
+    )
+    reanchor_gain: float = setting(
+        1.0, unit="1", doc="share of the CoM error absorbed by the re-anchoring", ge=0.0, le=1.0
+    )
+
+
+@config_section
 class ReactionsConfig:
     """Reactions of the walker to predicted slip (``[reactions]``)."""
 
+    mode: Literal["none", "slip_aware", "oracle"] = setting(
+        "none",
+        unit="-",
+        doc='"none": nominal mu, no reaction (the baseline); "slip_aware": the predictor gates '
+        'the QP and the steps; "oracle": the true mu under each foot, same reactions',
+    )
+    tightening: TighteningConfig = setting(
+        default_factory=TighteningConfig, unit="-", doc="mu of each foot in the QP"
+    )
+    slip: SlipReactionConfig = setting(
+        default_factory=SlipReactionConfig, unit="-", doc="reaction to a detected slip"
+    )
+    check_interval: float = setting(
+        0.25,
+        unit="s",
+        doc="the plan check runs at each touch-down and at most this often when the estimate "
+        "changes by more than check_mu_change",
+        gt=0.0,
+    )
+    check_mu_change: float = setting(
+        0.02, unit="1", doc="change of the lowest estimate that triggers a plan check", ge=0.0
+    )
     governor: GovernorConfig = setting(
         default_factory=GovernorConfig, unit="-", doc="the slip governor (slow-down level)"
     )

@@ -40,6 +40,7 @@ import pinocchio as pin
 from controller.config import ControllerConfig
 from controller.footsteps import Footstep
 from controller.gait_config import GaitConfig
+from controller.reactions import FootEstimate, SlipReactions
 from controller.robot_model import FOOT_NAMES, RobotModel
 from controller.walk_pattern import PatternSample, WalkPattern
 from controller.wbc import QpResult, QpTasks, WholeBodyQP
@@ -164,6 +165,7 @@ class Walker:
         self._zmp_meas = np.zeros(2)
         self._swing_acc = {foot: np.zeros(6) for foot in FOOT_NAMES}
         self._mu_default = {foot: gait.mu_nominal for foot in FOOT_NAMES}
+        self.reactions: SlipReactions | None = None
         self._landing_velocity = np.array([0.0, 0.0, -self.landing_speed])
 
     # -- contacts --------------------------------------------------------------------------
@@ -216,6 +218,7 @@ class Walker:
         reading: WalkerReading,
         base: BaseState,
         mu: dict[str, float] | None = None,
+        estimates: dict[str, FootEstimate] | None = None,
     ) -> WalkerOutput:
         """Compute the torques of this tick.
 
@@ -223,6 +226,9 @@ class Walker:
             reading: Sensor readings (joint encoders and ankle sensors).
             base: Estimated base state.
             mu: Friction coefficient per foot for the QP (default: the gait's nominal).
+            estimates: The slip predictor's view of each foot; with :attr:`reactions` set,
+                the reactions choose the coefficients (``mu`` is then ignored) and may edit
+                the plan (:mod:`controller.reactions`).
         """
         m, cfg = self.model, self.config
         q, v = m.pack_state(
@@ -238,6 +244,9 @@ class Walker:
         loads = reading.ankle_wrench_in_foot[:, 2]
         self._stance = stance = self._contacts(sample, np.nan_to_num(loads, nan=0.0))
         self._measured_zmp(reading)
+        if self.reactions is not None and estimates is not None:
+            mu = self.reactions.update(sample.t, stance, estimates, m.com, m.com_velocity)
+            sample = self.pattern.sample  # a re-anchoring refreshes the references
 
         # Horizontal CoM: DCM feedback around the preview reference.
         w = self.omega

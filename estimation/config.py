@@ -101,6 +101,22 @@ class EstimatorConfig:
         doc="a normal force below this is a sensor fault: the sample is invalid",
         lt=0.0,
     )
+    recovery_rate: float = setting(
+        0.0,
+        unit="N/s or 1/s",
+        doc="extension against lock-in: while in contact with no slip detected, F_c rises "
+        "back towards its prior at this rate (0: the paper, F_c never rises by itself)",
+        ge=0.0,
+    )
+    recovery_delay: float = setting(
+        0.5,
+        unit="s",
+        doc="no recovery until this long after the last detected slip of the foot",
+        ge=0.0,
+    )
+    sample_period: float = setting(
+        0.001, unit="s", doc="time between samples (used only by the recovery)", gt=0.0
+    )
     force: FrictionPrior = setting(
         default_factory=FrictionPrior,
         unit="N",

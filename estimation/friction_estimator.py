@@ -77,10 +77,11 @@ class AxisFrictionEstimator:
         margin: :math:`F_{ms}`, the safety margin.
     """
 
-    __slots__ = ("f_c", "f_s", "f_st", "f_suf", "margin")
+    __slots__ = ("ceiling", "f_c", "f_s", "f_st", "f_suf", "margin")
 
     def __init__(self, prior: FrictionPrior) -> None:
         self.margin = prior.margin
+        self.ceiling = max(prior.coulomb, prior.static)
         self.f_c = prior.coulomb
         self.f_s = prior.static
         self.f_st = prior.stribeck
@@ -124,5 +125,25 @@ class AxisFrictionEstimator:
         f_st = self.f_s - f_c
         self.f_st = f_st if f_st > 0.0 else 0.0
         self.f_c = f_c
+        f_suf = f_c - self.margin
+        self.f_suf = f_suf if f_suf > 0.0 else 0.0
+
+    def recover(self, amount: float) -> None:
+        r"""Extension (not in the paper): raise :math:`\hat F_c` by ``amount``, up to the prior.
+
+        Without it, a foot whose estimate fell on a slippery patch keeps it for ever: Eq. 56
+        raises :math:`\hat F_c` only when the foot carries more than
+        :math:`\hat F_c + \hat F_{st} = \hat F_s`, which a controller that trusts the
+        estimate never asks for (lock-in). The recovery is the controller's doubt: each
+        slip-free moment is weak evidence that the floor is better. :math:`\hat F_s` keeps
+        its meaning (the largest force carried while sticking); :math:`\hat F_{st}` and
+        :math:`F_{suf}` follow Eqs. 60 and 57.
+        """
+        if amount <= 0.0 or self.f_c >= self.ceiling:
+            return
+        f_c = min(self.f_c + amount, self.ceiling)
+        self.f_c = f_c
+        f_st = self.f_s - f_c
+        self.f_st = f_st if f_st > 0.0 else 0.0
         f_suf = f_c - self.margin
         self.f_suf = f_suf if f_suf > 0.0 else 0.0

@@ -14,7 +14,10 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
    slip is ``slipping``; the foot's state is the worst of its axes;
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
-   (Eqs. 53-57).
+   (Eqs. 53-57);
+6. optionally (``recovery_rate > 0``, an extension against lock-in), raises the Coulomb
+   estimate towards its prior while the foot is in contact and has not slipped for
+   ``recovery_delay`` (:meth:`AxisFrictionEstimator.recover`).
 
 ``axes = "xy"`` runs the paper's two independent estimators on the x and y components (foot
 frame); ``axes = "norm"`` runs one on the tangential magnitude, which turns the two boxes into
@@ -65,6 +68,9 @@ class FootSlipPredictor:
         "_fz_min",
         "_m_f",
         "_norm",
+        "_recovery",
+        "_recovery_delay_samples",
+        "_since_slip",
         "_thr_contact",
         "_thr_force",
         "_tr",
@@ -93,6 +99,9 @@ class FootSlipPredictor:
         self._thr_contact = config.contact_threshold
         self._fz_min = config.min_normal_force
         self.axes = tuple(AxisFrictionEstimator(config.prior) for _ in self.axis_names)
+        self._recovery = config.recovery_rate * config.sample_period
+        self._recovery_delay_samples = round(config.recovery_delay / config.sample_period)
+        self._since_slip = self._recovery_delay_samples
         self.axis_states = [_NO_SLIP] * len(self.axis_names)
         self.contact = False
         self.slip_detected = False
@@ -206,6 +215,14 @@ class FootSlipPredictor:
                 est.update_sticking(f_t)
         self.slip_detected = any_detected
         self.state = worst
+        if self._recovery > 0.0:
+            if any_detected:
+                self._since_slip = 0
+            elif self._since_slip >= self._recovery_delay_samples:
+                for est in self.axes:
+                    est.recover(self._recovery)
+            else:
+                self._since_slip += 1
         return worst
 
 

@@ -21,6 +21,7 @@ import numpy.typing as npt
 import pybullet as pb
 
 from controller.footsteps import Footstep, Side
+from controller.reactions import FootEstimate, SlipReactions
 from controller.robot_model import FOOT_NAMES, RobotModel
 from controller.state_estimator import BaseStateEstimator, HoldLastValid
 from controller.walker import BaseState, Walker, WalkerOutput
@@ -151,8 +152,21 @@ class ClosedLoop:
             initial_com_in_world=self.model.com[:2].copy(),
         )
         self.predictors = [
-            FootSlipPredictor(replace(s.estimator, foot_mass=d.foot_masses[i])) for i in range(2)
+            FootSlipPredictor(
+                replace(s.estimator, foot_mass=d.foot_masses[i], sample_period=s.sim.dt_physics)
+            )
+            for i in range(2)
         ]
+        self.mode = s.reactions.mode
+        if self.mode != "none":
+            self.walker.reactions = SlipReactions(
+                s.reactions, self.walker.pattern, s.gait.mu_nominal, s.sim.dt_physics
+            )
+        self._margin = s.estimator.coefficient.margin
+        self.estimates = {
+            foot: FootEstimate(0, False, s.gait.mu_nominal, s.gait.mu_nominal)
+            for foot in FOOT_NAMES
+        }
         self.control_us = 0.0
         self.physics_us = 0.0
         self.output: WalkerOutput | None = None
@@ -195,6 +209,18 @@ class ClosedLoop:
             w = r.ankle_wrench_in_foot[i]
             a = r.foot_specific_force_in_foot[i]
             p.update(-w[0], -w[1], w[2], a[0], a[1])
+            e = self.estimates[FOOT_NAMES[i]]
+            e.state = p.state
+            e.slip_detected = p.slip_detected
+            if self.mode == "oracle":
+                pos = self.truth.feet[i].sole_position_in_world
+                mu = self.world.floor.mu_at(float(pos[0]), float(pos[1]))
+                if math.isfinite(mu):
+                    e.mu_c = mu
+                    e.mu_suf = mu - self._margin
+            else:
+                e.mu_c = min(axis.f_c for axis in p.axes)
+                e.mu_suf = min(axis.f_suf for axis in p.axes)
 
     def tick(self) -> tuple[SensorReading, GroundTruth, WalkerOutput]:
         """One control tick on the current readings, then one physics step."""
@@ -202,7 +228,7 @@ class ClosedLoop:
         self.inputs = self._inputs(self.reading)
         base = self._base()
         self._predict()
-        out = self.walker.step(self.inputs, base)
+        out = self.walker.step(self.inputs, base, estimates=self.estimates)
         self.stance = out.stance
         t1 = time.perf_counter()
         self.reading, self.truth = self.world.step(out.torques)

@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from controller.config import ControllerConfig
 from controller.gait_config import GaitConfig
+from controller.reactions_config import ReactionsConfig
 from estimation.config import EstimatorConfig, LogConfig
 from estimation.state_config import AttitudeConfig, ComEstimatorConfig
 from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 from slipwalk.config import config_section, setting
+from slipwalk.errors import FieldError
 from slipwalk.metrics_config import MetricsConfig
 from slipwalk.run_config import RunConfig
 
@@ -46,7 +48,19 @@ class Settings:
     controller: ControllerConfig = setting(
         default_factory=ControllerConfig, unit="-", doc="whole-body controller"
     )
+    reactions: ReactionsConfig = setting(
+        default_factory=ReactionsConfig, unit="-", doc="what the walker does with the predictor"
+    )
     run: RunConfig = setting(default_factory=RunConfig, unit="-", doc="one closed-loop run")
     metrics: MetricsConfig = setting(
         default_factory=MetricsConfig, unit="-", doc="slip events and prediction metrics"
     )
+
+    def _check(self) -> None:
+        if self.reactions.mode == "slip_aware" and self.estimator.domain != "coefficient":
+            raise FieldError(
+                "estimator.domain",
+                self.estimator.domain,
+                '"coefficient" when reactions.mode = "slip_aware" (the QP needs a friction '
+                "coefficient, not a force that changes with the load)",
+            )

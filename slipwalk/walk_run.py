@@ -50,6 +50,7 @@ def log_columns(n_axes: int) -> list[Column]:
         c("phase", (), "i1", "-", "0 double support, 1 single support (plan)"),
         c("step_index", (), "i2", "1", "index of the step being prepared or swung"),
         c("finished", (), "?", "-", "the walk plan is finished"),
+        c("sigma", (), "f4", "1", "slip governor's slow-down level (1: nominal gait)"),
         c("base_position", (3,), "f8", "m", "ground truth: root frame origin, world"),
         c("base_orientation", (4,), "f8", "1", "ground truth: root frame quaternion (x,y,z,w)"),
         c("base_velocity", (3,), "f8", "m/s", "ground truth: root frame velocity, world"),
@@ -166,6 +167,8 @@ class _Logger:
         b["phase"][k] = 0 if out.pattern.phase == "double_support" else 1
         b["step_index"][k] = out.pattern.step_index
         b["finished"][k] = out.pattern.finished
+        reactions = loop.walker.reactions
+        b["sigma"][k] = 1.0 if reactions is None else reactions.sigma
         b["base_position"][k] = truth.base_position_in_world
         b["base_orientation"][k] = truth.base_orientation_in_world
         b["base_velocity"][k] = truth.base_linear_velocity_in_world
@@ -284,11 +287,20 @@ def run_walk(
             bar.close()
             wall = time.perf_counter() - wall0
             qp_failures = loop.walker.qp.failures
+            reactions = loop.walker.reactions
+            counts: dict[str, Any] = {
+                "mode": settings.reactions.mode,
+                "slip_reactions": 0 if reactions is None else reactions.slip_reactions,
+                "plan_checks": 0 if reactions is None else reactions.plan_checks,
+                "plan_stops": 0 if reactions is None else reactions.stops,
+            }
             loop.close()
     log = read_run_log(out / "log")
     metrics = walk_metrics(log, settings, wall_seconds=wall, qp_failures=qp_failures)
     metrics["interrupted"] = interrupted
     metrics["ticks"] = ticks
+    counts["sigma_min_reached"] = float(np.min(log["sigma"])) if len(log["sigma"]) else None
+    metrics.update(counts)
     write_json(out / "metrics.json", metrics)
     if interrupted:
         raise KeyboardInterrupt

@@ -380,3 +380,33 @@ def test_axis_estimator_reset() -> None:
     est.update_slipping(30.0)
     est.reset(prior)
     assert (est.f_c, est.f_s, est.f_st) == (prior.coulomb, prior.static, prior.stribeck)
+
+
+def test_recovery_extension_raises_fc_back_to_the_prior() -> None:
+    """recovery_rate (not in the paper): after a slip, F_c rises at the configured rate once
+    recovery_delay has passed without a slip, up to the prior, and F_st and F_suf follow."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.05)
+    cfg = EstimatorConfig(
+        axes="norm",
+        domain="coefficient",
+        coefficient=prior,
+        recovery_rate=0.5,
+        recovery_delay=0.1,
+        sample_period=0.001,
+    )
+    p = FootSlipPredictor(cfg)
+    # A slip on a mu = 0.1 floor: F_f / F_N = 0.1 while the accelerometer fires.
+    p.update(50.0 + 2.0 * 2.0, 0.0, 500.0, 2.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.1)
+    for _ in range(100):  # the delay: nothing moves
+        p.update(10.0, 0.0, 500.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.1)
+    for _ in range(200):  # 0.2 s at 0.5 /s: +0.1
+        p.update(10.0, 0.0, 500.0, 0.0, 0.0)
+    est = p.axes[0]
+    assert est.f_c == pytest.approx(0.2, abs=1e-9)
+    assert est.f_suf == pytest.approx(0.15, abs=1e-9)
+    assert est.f_st == pytest.approx(0.8 - 0.2, abs=1e-9)
+    for _ in range(5000):
+        p.update(10.0, 0.0, 500.0, 0.0, 0.0)
+    assert p.axes[0].f_c == 0.8  # capped at the prior

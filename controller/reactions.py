@@ -1,0 +1,175 @@
+r"""What the walker does with the slip predictor: tightened cones, slower steps, recovery.
+
+:class:`SlipReactions` runs once per control tick, after the walker has advanced its pattern
+and before the QP, with the predictor's output per foot (``reactions.mode = "slip_aware"``)
+or the simulator's true coefficient under each foot (``"oracle"``, an upper bound that needs
+no slip to learn). With ``"none"`` it returns the nominal coefficient and does nothing else:
+the same walker, the baseline.
+
+1. **Friction-cone tightening.** Each foot's coefficient in the QP is
+   :math:`\mu_{QP} = \min(\mu_{nom}, \max(\mu_{floor}, \hat\mu_{suf}))` with the predictor's
+   sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}` (Eqs. 57, 61): the paper's
+   band in which the foot never slips, so the cones keep the forces out of the
+   tends-to-slip band. Never above the nominal value, never below the floor.
+2. **Slowing the steps.** The stance feet's states feed the
+   :class:`~controller.slip_governor.SlipGovernor` (attack on flags, release with
+   hysteresis); at each touch-down, and when the lowest estimate moves, the
+   :class:`~controller.slip_governor.PlanCheck` caps the level so that the planned
+   :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus a margin.
+   Edits reach the ZMP reference after the plan's replan lead time, without a jump of the
+   CoM (preview control).
+3. **Recovery.** The governor releases once the flags stop; the estimate rises back towards
+   its prior at ``estimator.recovery_rate`` while no slip is seen (the extension against the
+   lock-in of tightened cones that keep the forces below the estimate); the plan check then
+   lifts the ceiling one notch per check.
+4. **A slipping foot** (the detector fired on a stance foot) gets an immediate reaction: its
+   cone drops to the new estimate at once, the governor attacks harder (``slipping``), and
+   the preview CoM reference is re-anchored on the measured CoM so that the CoM task stops
+   asking for the friction that just failed. Each such event is counted and logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.preview import ComState
+from controller.reactions_config import ReactionsConfig
+from controller.robot_model import FOOT_NAMES
+from controller.slip_governor import PlanCheck, SlipGovernor
+from controller.walk_pattern import WalkPattern
+
+__all__ = ["FootEstimate", "SlipReactions"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class FootEstimate:
+    """What the reactions read about one foot at one tick.
+
+    Attributes:
+        state: Predictor state, 0 no_slip, 1 tends_to_slip, 2 slipping.
+        slip_detected: The predictor's detector fired.
+        mu_c: Coulomb coefficient estimate (1) (the truth in oracle mode).
+        mu_suf: Sufficient coefficient, mu_c minus the margin (1).
+    """
+
+    state: int
+    slip_detected: bool
+    mu_c: float
+    mu_suf: float
+
+
+class SlipReactions:
+    """Per-tick reactions of the walker (see the module docstring).
+
+    Args:
+        config: ``[reactions]``.
+        pattern: The walker's pattern (its plan is edited).
+        mu_nominal: The gait's nominal coefficient (1).
+        dt: Control period (s).
+    """
+
+    def __init__(
+        self, config: ReactionsConfig, pattern: WalkPattern, mu_nominal: float, dt: float
+    ) -> None:
+        self.config = config
+        self.mode = config.mode
+        self.pattern = pattern
+        self.mu_nominal = mu_nominal
+        self.dt = dt
+        self.mu = {foot: mu_nominal for foot in FOOT_NAMES}
+        self.slip_reactions = 0
+        self.stops = 0
+        self.plan_checks = 0
+        self._was_slipping = {foot: False for foot in FOOT_NAMES}
+        self._last_check_t = -math.inf
+        self._last_check_mu = mu_nominal
+        self._stance_before: tuple[str, ...] = FOOT_NAMES
+        self.governor: SlipGovernor | None = None
+        self.check: PlanCheck | None = None
+        if self.mode != "none":
+            self.governor = SlipGovernor(pattern.plan, config.governor)
+            self.check = PlanCheck(pattern, self.governor, config.plan_check)
+
+    @property
+    def sigma(self) -> float:
+        """The governor's slow-down level (1 = nominal)."""
+        return 1.0 if self.governor is None else self.governor.sigma
+
+    def update(
+        self,
+        t: float,
+        stance: tuple[str, ...],
+        estimates: Mapping[str, FootEstimate],
+        com_position: np.ndarray,
+        com_velocity: np.ndarray,
+    ) -> dict[str, float]:
+        """React to this tick's estimates; returns the coefficient of each foot for the QP.
+
+        Args:
+            t: Time of the tick (s), the pattern's.
+            stance: Feet in contact this tick (the walker's decision).
+            estimates: Per foot, the predictor's (or the oracle's) view.
+            com_position, com_velocity: Estimated CoM (world; x, y used) for re-anchoring.
+        """
+        if self.governor is None or self.check is None:
+            return self.mu
+        cfg = self.config
+        floor = cfg.tightening.floor
+        for foot in FOOT_NAMES:
+            e = estimates[foot]
+            self.mu[foot] = min(self.mu_nominal, max(floor, e.mu_suf))
+        states = {foot: estimates[foot].state for foot in stance}
+        self.governor.update(t, states)
+
+        # Immediate reaction to a stance foot that starts slipping.
+        for foot in FOOT_NAMES:
+            slipping = foot in stance and estimates[foot].slip_detected
+            if slipping and not self._was_slipping[foot]:
+                self.slip_reactions += 1
+                logger.info("t = %.3f s: %s foot slips; immediate reaction", t, foot)
+                if cfg.slip.reanchor:
+                    measured = ComState(
+                        np.asarray(com_position[:2], dtype=float).copy(),
+                        np.asarray(com_velocity[:2], dtype=float).copy(),
+                        self.pattern.com_state().acceleration_in_world.copy(),
+                        np.zeros(2),
+                        np.asarray(com_position[:2], dtype=float).copy(),
+                    )
+                    self.pattern.reanchor(measured, gain=cfg.slip.reanchor_gain, bumpless=True)
+                self._check(t, estimates, stance)
+            self._was_slipping[foot] = slipping
+
+        touchdown = any(f in stance and f not in self._stance_before for f in FOOT_NAMES)
+        self._stance_before = stance
+        mu_low = min(estimates[f].mu_c for f in stance) if stance else self.mu_nominal
+        moved = abs(mu_low - self._last_check_mu) > cfg.check_mu_change
+        if touchdown or (moved and t - self._last_check_t >= cfg.check_interval):
+            self._check(t, estimates, stance)
+        return self.mu
+
+    def _check(
+        self, t: float, estimates: Mapping[str, FootEstimate], stance: tuple[str, ...]
+    ) -> None:
+        check = self.check
+        if check is None or not stance:
+            return
+        mu_low = min(estimates[f].mu_c for f in stance)
+        verdict = check.ensure(mu_low)
+        self.plan_checks += 1
+        self._last_check_t = t
+        self._last_check_mu = mu_low
+        if verdict.action == "stop":
+            self.stops += 1
+            logger.info(
+                "t = %.3f s: even the slowest gait needs %.3f > %.3f: slowest gait kept",
+                t,
+                verdict.required_friction,
+                verdict.friction_limit,
+            )
