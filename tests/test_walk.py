@@ -90,11 +90,20 @@ def test_measured_zmp_inside_support_in_single_support(short_walk) -> None:
 
 
 def test_outputs_and_resolved_config(short_walk) -> None:
-    metrics, _, settings, out = short_walk
+    _, _, settings, out = short_walk
     written = json.loads((out / "metrics.json").read_text())
     for key in (
-        "fell", "fall_time_s", "distance_m", "duration_s", "mean_speed_mps", "slip_events",
-        "slip_distance_m", "qp_failures", "tick_us_median", "tick_us_p99", "real_time_factor",
+        "fell",
+        "fall_time_s",
+        "distance_m",
+        "duration_s",
+        "mean_speed_mps",
+        "slip_events",
+        "slip_distance_m",
+        "qp_failures",
+        "tick_us_median",
+        "tick_us_p99",
+        "real_time_factor",
     ):
         assert key in written, key
     assert load_config(Settings, out / "config.toml") == settings
@@ -138,7 +147,7 @@ def test_walk_bad_configuration_is_exit_2(tmp_path: Path, capsys) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", range(10))
 def test_twenty_steps_straight_noise_and_model_error(tmp_path: Path, seed: int) -> None:
-    metrics, log, settings = _walk(
+    metrics, _, settings = _walk(
         tmp_path, "default.toml", f"run.seed={seed}", "run.mass_perturbation=0.02"
     )
     assert settings.gait.n_steps == 20
