@@ -158,6 +158,14 @@ class GaitConfig:
         gt=0.0,
         le=0.5,
     )
+    swing_horizontal_share: float = setting(
+        0.85,
+        unit="1",
+        doc="share of the swing in which the foot reaches its landing x, y and yaw; below 1 it "
+        "comes down vertically at the end (no horizontal velocity at touch-down)",
+        gt=0.0,
+        le=1.0,
+    )
     com_height: float = setting(
         0.78,
         unit="m",

@@ -143,7 +143,8 @@ class SlipReactions:
                         np.asarray(com_position[:2], dtype=float).copy(),
                     )
                     self.pattern.reanchor(measured, gain=cfg.slip.reanchor_gain, bumpless=True)
-                self._check(t, estimates, stance)
+                if t - self._last_check_t >= cfg.check_interval:
+                    self._check(t, estimates, stance)
             self._was_slipping[foot] = slipping
 
         touchdown = any(f in stance and f not in self._stance_before for f in FOOT_NAMES)

@@ -132,6 +132,9 @@ class SwingTrajectory:
         t_touchdown: Touch-down time (s), after ``t_liftoff``.
         clearance: Height of the apex above the ground (m), > 0.
         ground_height: z (m) of the ground under both poses.
+        horizontal_share: Share of the swing in which x, y and yaw reach the landing pose
+            (in (0, 1]); with less than 1 the foot comes down vertically at the end, so that
+            a foot lagging its trajectory does not touch down with a horizontal velocity.
 
     Raises:
         SwingError: sides differ, non-positive duration or clearance, non-finite values.
@@ -145,7 +148,10 @@ class SwingTrajectory:
         t_touchdown: float,
         clearance: float,
         ground_height: float = 0.0,
+        horizontal_share: float = 1.0,
     ) -> None:
+        if not (math.isfinite(horizontal_share) and 0.0 < horizontal_share <= 1.0):
+            raise SwingError(f"horizontal_share = {horizontal_share!r}: must be in (0, 1]")
         if liftoff.side != landing.side:
             raise SwingError(
                 f"lift-off foot {liftoff.side!r} and landing foot {landing.side!r} differ"
@@ -169,6 +175,7 @@ class SwingTrajectory:
         self._t0 = float(t_liftoff)
         self._t1 = float(t_touchdown)
         self._duration = self._t1 - self._t0
+        self._t_xy = self._t0 + horizontal_share * self._duration
         self._clearance = float(clearance)
         self._ground = float(ground_height)
         self._segment_starts: list[float] = []
@@ -181,7 +188,11 @@ class SwingTrajectory:
             [self._liftoff.x_in_world, self._liftoff.y_in_world, self._liftoff.yaw_in_world]
         )
         coefficients = quintic_coefficients(
-            start, np.zeros(3), np.zeros(3), self._target(landing, float(start[2])), self._duration
+            start,
+            np.zeros(3),
+            np.zeros(3),
+            self._target(landing, float(start[2])),
+            self._t_xy - self._t0,
         )
         self._segment_starts = [self._t0]
         self._segments = [coefficients]
@@ -224,6 +235,8 @@ class SwingTrajectory:
 
     def _horizontal(self, t: float) -> tuple[list[float], list[float], list[float]]:
         """x, y, yaw; their rates; their accelerations at ``t`` (Horner, Python floats)."""
+        if t > self._t_xy:
+            t = self._t_xy  # the horizontal motion is over: at rest on the landing pose
         i = bisect.bisect_right(self._segment_starts, t) - 1
         if i < 0:
             i = 0
@@ -267,6 +280,8 @@ class SwingTrajectory:
         sr = s * (1.0 - s)
         h = self._clearance
         (x, y, yaw), (vx, vy, vyaw), (ax, ay, ayaw) = self._horizontal(t)
+        if t > self._t_xy:
+            vx = vy = vyaw = ax = ay = ayaw = 0.0
         position = sample.position_in_world
         position[0] = x
         position[1] = y
@@ -310,8 +325,10 @@ class SwingTrajectory:
             self._plan_from_liftoff(landing)
         else:
             p, v, a = self.horizontal_state_at(t_now)
+            if t_now >= self._t_xy:  # the horizontal part is over: finish it by touch-down
+                self._t_xy = self._t1
             coefficients = quintic_coefficients(
-                p, v, a, self._target(landing, float(p[2])), self._t1 - t_now
+                p, v, a, self._target(landing, float(p[2])), self._t_xy - t_now
             )
             i = bisect.bisect_right(self._segment_starts, t_now)
             self._segment_starts = [*self._segment_starts[:i], float(t_now)]

@@ -570,6 +570,7 @@ class WalkPattern:
                 step.t_touchdown,
                 self._config.swing_height,
                 self._ground,
+                self._config.swing_horizontal_share,
             )
             self._swing_index = i
         self._swing.evaluate(t, self._swing_sample)

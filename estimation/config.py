@@ -101,6 +101,20 @@ class EstimatorConfig:
         doc="a normal force below this is a sensor fault: the sample is invalid",
         lt=0.0,
     )
+    contact_settle_time: float = setting(
+        0.0,
+        unit="s",
+        doc="extension: a touch-down counts as contact only after the load has stayed above "
+        "contact_threshold this long (impacts and touch-down skids are ignored; 0: the paper)",
+        ge=0.0,
+    )
+    detection_time: float = setting(
+        0.0,
+        unit="s",
+        doc="extension: the detector must fire this long without a break before a slip is "
+        "declared (rejects the jolt of the other foot's touch-down; 0: the paper, one sample)",
+        ge=0.0,
+    )
     recovery_rate: float = setting(
         0.0,
         unit="N/s or 1/s",

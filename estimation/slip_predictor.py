@@ -4,13 +4,15 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 
 1. checks the sample (finite values, a plausible normal force); a bad sample is counted, the
    state is held and nothing is updated;
-2. Step 2: contact is :math:`F_N \ge` ``contact_threshold``; out of contact the estimates
-   hold (Eq. 52) and the state is ``no_slip``;
+2. Step 2: contact is :math:`F_N \ge` ``contact_threshold`` (with the extension
+   ``contact_settle_time``: held so for that long); out of contact the estimates hold
+   (Eq. 52) and the state is ``no_slip``;
 3. Step 3, per axis: the detector of section 4.1 fires when
    :math:`|\ddot p - \text{bias}| \ge T_r`, and the friction force is
    :math:`F_f = F_t - m_f \ddot p` (Eqs. 4-5); or, with ``detector = "sole_force"``
    (section 4.2), it fires when :math:`|F_t - F_f| \ge` ``sole_force_threshold`` with the
-   sole's measured friction force :math:`F_f` (Eq. 3);
+   sole's measured friction force :math:`F_f` (Eq. 3); with the extension ``detection_time``
+   it must fire that long without a break;
 4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
    slip is ``slipping``; the foot's state is the worst of its axes;
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
@@ -64,12 +66,16 @@ class FootSlipPredictor:
         "_bias_x",
         "_bias_y",
         "_coefficient",
+        "_contact_samples",
+        "_det_counts",
+        "_det_samples",
         "_detector_accel",
         "_fz_min",
         "_m_f",
         "_norm",
         "_recovery",
         "_recovery_delay_samples",
+        "_settle_samples",
         "_since_slip",
         "_thr_contact",
         "_thr_force",
@@ -102,6 +108,10 @@ class FootSlipPredictor:
         self._recovery = config.recovery_rate * config.sample_period
         self._recovery_delay_samples = round(config.recovery_delay / config.sample_period)
         self._since_slip = self._recovery_delay_samples
+        self._settle_samples = round(config.contact_settle_time / config.sample_period)
+        self._det_samples = max(1, round(config.detection_time / config.sample_period))
+        self._contact_samples = 0
+        self._det_counts = [0] * len(self.axis_names)
         self.axis_states = [_NO_SLIP] * len(self.axis_names)
         self.contact = False
         self.slip_detected = False
@@ -158,8 +168,13 @@ class FootSlipPredictor:
             self.invalid_count += 1
             return self.state
         self.valid = True
-        if fz < self._thr_contact:
-            # Step 2 / Eq. 52: out of contact, the estimates hold.
+        if fz >= self._thr_contact:
+            self._contact_samples += 1
+        else:
+            self._contact_samples = 0
+        if self._contact_samples <= self._settle_samples:
+            # Step 2 / Eq. 52: out of contact (or a touch-down still settling), estimates hold.
+            self._det_counts = [0] * len(self._det_counts)
             self.contact = False
             self.slip_detected = False
             self.state = _NO_SLIP
@@ -197,6 +212,14 @@ class FootSlipPredictor:
                     abs(fx - ffx) >= self._thr_force,
                     abs(fy - ffy) >= self._thr_force,
                 )
+        if self._det_samples > 1:
+            # Extension: the detector must fire for detection_time without a break.
+            counts = self._det_counts
+            persistent = []
+            for i, d in enumerate(detected):
+                counts[i] = counts[i] + 1 if d else 0
+                persistent.append(counts[i] >= self._det_samples)
+            detected = tuple(persistent)
         scale = 1.0 / fz if self._coefficient else 1.0
         worst = _NO_SLIP
         any_detected = False

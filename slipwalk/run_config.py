@@ -33,6 +33,13 @@ class RunConfig:
         0.2, unit="s", doc="time logged after a fall is detected, then the run stops", ge=0.0
     )
     flush_every: int = setting(1000, unit="ticks", doc="ticks per log chunk written to disk", ge=1)
+    goal_distance: float = setting(
+        0.0,
+        unit="m",
+        doc="the run ends once the base has gone this far along path_direction (0: no goal); "
+        "a course's finish line",
+        ge=0.0,
+    )
     path_direction: tuple[float, float] = setting(
         (1.0, 0.0), unit="1", doc="direction (x, y) along which distance_m is measured"
     )

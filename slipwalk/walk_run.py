@@ -265,6 +265,10 @@ def run_walk(
     )
     interrupted = False
     fall_time: float | None = None
+    goal = settings.run.goal_distance
+    direction = np.asarray(settings.run.path_direction, dtype=np.float64)
+    direction = direction / np.linalg.norm(direction)
+    start_xy = loop.truth.base_position_in_world[:2].copy()
     wall0 = time.perf_counter()
     ticks = 0
     with RunLogWriter(out / "log", log_columns(n_axes), settings.run.flush_every) as writer:
@@ -280,6 +284,10 @@ def run_walk(
                     logger.info("fall detected at t = %.3f s", fall_time)
                 if fall_time is not None and loop.truth.time - fall_time >= settings.run.fall_grace:
                     break
+                if goal > 0.0 and fall_time is None:
+                    gone = float((loop.truth.base_position_in_world[:2] - start_xy) @ direction)
+                    if gone >= goal:
+                        break
                 bar.update(loop.truth.time, "FALLEN" if fall_time is not None else "")
         except KeyboardInterrupt:
             interrupted = True
@@ -317,7 +325,13 @@ def walk_metrics(
     """The figures of ``metrics.json`` from a walk log (see the README's metrics table)."""
     from slipwalk.metrics import compute_metrics
 
-    base = compute_metrics(log, settings.metrics, path_direction=settings.run.path_direction)
+    goal = settings.run.goal_distance
+    base = compute_metrics(
+        log,
+        settings.metrics,
+        path_direction=settings.run.path_direction,
+        goal_distance=goal if goal > 0.0 else None,
+    )
     control = log["control_us"].astype(np.float64)
     sim_time = float(len(log["t"]) * settings.sim.dt_physics)
     stance_any = np.zeros(len(log["t"]), dtype=bool)

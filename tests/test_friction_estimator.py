@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -410,3 +411,42 @@ def test_recovery_extension_raises_fc_back_to_the_prior() -> None:
     for _ in range(5000):
         p.update(10.0, 0.0, 500.0, 0.0, 0.0)
     assert p.axes[0].f_c == 0.8  # capped at the prior
+
+
+def test_settle_and_persistence_extensions_reject_touchdown_transients() -> None:
+    """contact_settle_time ignores the first samples of a touch-down (an impact skid);
+    detection_time rejects a detector burst shorter than itself (the jolt of the other
+    foot's touch-down); a real, sustained slip is still detected and lowers F_c."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.05)
+    cfg = EstimatorConfig(
+        axes="norm",
+        domain="coefficient",
+        coefficient=prior,
+        contact_settle_time=0.02,
+        detection_time=0.005,
+        sample_period=0.001,
+    )
+    p = FootSlipPredictor(cfg)
+    # Touch-down: 10 ms of impact (60 m/s^2, a low ratio) while the load builds up.
+    for _ in range(10):
+        p.update(20.0, 0.0, 300.0, 60.0, 0.0)
+        assert not p.contact and not p.slip_detected
+    for _ in range(15):
+        p.update(20.0, 0.0, 500.0, 0.0, 0.0)
+    assert p.contact and p.axes[0].f_c == 0.8
+    # A 3 ms jolt (shorter than detection_time) does not count as a slip.
+    for _ in range(3):
+        p.update(20.0, 0.0, 500.0, 20.0, 0.0)
+        assert not p.slip_detected
+    p.update(20.0, 0.0, 500.0, 0.0, 0.0)
+    assert p.axes[0].f_c == 0.8
+    # A sustained slip on mu = 0.1: detected from its 5th sample on, F_c -> 0.1.
+    for k in range(30):
+        p.update(50.0 + 2.0 * 3.0, 0.0, 500.0, 3.0, 0.0)
+        assert p.slip_detected == (k >= 4)
+    assert p.axes[0].f_c == pytest.approx(0.1)
+    # With the paper's settings, the touch-down impact alone had collapsed F_c.
+    paper = FootSlipPredictor(replace(cfg, contact_settle_time=0.0, detection_time=0.0))
+    paper.update(20.0, 0.0, 300.0, 60.0, 0.0)
+    # |F_t - m_f a| / F_N = |20 - 2 * 60| / 300
+    assert paper.slip_detected and paper.axes[0].f_c == pytest.approx(100.0 / 300.0)

@@ -129,3 +129,20 @@ def test_bad_input_raises() -> None:
     swing = SwingTrajectory(left, left, T0, T1, CLEARANCE)
     with pytest.raises(SwingError, match="too late"):
         swing.retarget(T1, left)
+
+
+def test_horizontal_share_lands_vertically() -> None:
+    """With horizontal_share < 1, x, y and yaw reach the landing pose at that share of the
+    swing and stay there (zero horizontal velocity and acceleration) while z comes down."""
+    a = Footstep("left", 0.0, 0.1, 0.0)
+    b = Footstep("left", 0.3, 0.1, 0.2)
+    traj = SwingTrajectory(a, b, 1.0, 2.0, 0.05, 0.0, horizontal_share=0.8)
+    mid = traj.evaluate(1.79)
+    assert mid.linear_velocity_in_world[0] > 0.0
+    for t in (1.8, 1.85, 1.95, 1.999):
+        s = traj.evaluate(t)
+        np.testing.assert_allclose(s.position_in_world[:2], [0.3, 0.1], atol=1e-12)
+        assert s.yaw_in_world == pytest.approx(0.2, abs=1e-12)
+        np.testing.assert_allclose(s.linear_velocity_in_world[:2], 0.0, atol=1e-9)
+        np.testing.assert_allclose(s.linear_acceleration_in_world[:2], 0.0, atol=1e-9)
+    assert traj.evaluate(1.9).position_in_world[2] > 0.0  # still coming down
