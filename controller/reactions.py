@@ -6,11 +6,11 @@ or the simulator's true coefficient under each foot (``"oracle"``, an upper boun
 no slip to learn). With ``"none"`` it returns the nominal coefficient and does nothing else:
 the same walker, the baseline.
 
-1. **Friction-cone tightening.** Each foot's coefficient in the QP is
-   :math:`\mu_{QP} = \min(\mu_{nom}, \max(\mu_{floor}, \hat\mu_{suf}))` with the predictor's
-   sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}` (Eqs. 57, 61): the paper's
-   band in which the foot never slips, so the cones keep the forces out of the
-   tends-to-slip band. Never above the nominal value, never below the floor.
+1. **Friction-cone tightening.** Each foot's coefficient in the QP is the predictor's
+   sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}` (Eqs. 57, 61), the
+   paper's band in which the foot never slips, with the margin capped at
+   :math:`(1-\rho)\hat\mu_c` (see :class:`~controller.reactions_config.TighteningConfig`);
+   never above the nominal value, never below the floor.
 2. **Slowing the steps.** The stance feet's states feed the
    :class:`~controller.slip_governor.SlipGovernor` (attack on flags, release with
    hysteresis); at each touch-down, and when the lowest estimate moves, the
@@ -122,9 +122,12 @@ class SlipReactions:
             return self.mu
         cfg = self.config
         floor = cfg.tightening.floor
+        keep = cfg.tightening.keep_share
         for foot in FOOT_NAMES:
             e = estimates[foot]
-            self.mu[foot] = min(self.mu_nominal, max(floor, e.mu_suf))
+            # mu_suf = mu_c - mu_ms, with the margin capped at (1 - keep) mu_c.
+            mu = max(e.mu_suf, keep * e.mu_c)
+            self.mu[foot] = min(self.mu_nominal, max(floor, mu))
         states = {foot: estimates[foot].state for foot in stance}
         self.governor.update(t, states)
 

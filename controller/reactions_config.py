@@ -202,13 +202,16 @@ class TighteningConfig:
     r"""The friction coefficient each foot's cones get in the whole-body QP.
 
     .. math::
-        \mu_{QP} = \min\big(\mu_{nominal},\ \max(\mu_{floor},\ \hat\mu_{suf})\big),
-        \qquad \hat\mu_{suf} = \hat\mu_c - \mu_{ms}
+        \mu_{QP} = \min\Big(\mu_{nominal},\ \max\big(\mu_{floor},\
+            \hat\mu_c - \min(\mu_{ms},\ (1 - \rho)\,\hat\mu_c)\big)\Big)
 
-    with the predictor's sufficient friction (Eqs. 57, 61, coefficient domain): the band
-    below the Coulomb estimate in which the paper says the foot never slips, so the cones
-    keep the forces out of the tends-to-slip band. In ``oracle`` mode the true coefficient
-    under the foot replaces :math:`\hat\mu_c`.
+    i.e. the predictor's sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}`
+    (Eqs. 57, 61, coefficient domain), the band below the Coulomb estimate in which the paper
+    says the foot never slips, so that the cones keep the forces out of the tends-to-slip
+    band; but the margin is capped at a share :math:`1 - \rho` of the estimate, because an
+    absolute margin of 0.05 leaves nothing of a 0.05 floor (the cones would forbid the
+    sideways push every step needs). In ``oracle`` mode the true coefficient under the foot
+    replaces :math:`\hat\mu_c`.
     """
 
     floor: float = setting(
@@ -216,6 +219,13 @@ class TighteningConfig:
         unit="1",
         doc="mu_QP never goes below this (a cone of zero would forbid walking)",
         ge=0.0,
+    )
+    keep_share: float = setting(
+        0.8,
+        unit="1",
+        doc="rho: the margin below the estimate is at most (1 - rho) times the estimate",
+        gt=0.0,
+        le=1.0,
     )
 
 

@@ -40,7 +40,7 @@ def _common_parser() -> argparse.ArgumentParser:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from slipwalk.commands import bench, config_cmd, estimate, example_log, walk
+    from slipwalk.commands import bench, config_cmd, course, estimate, example_log, walk
 
     parser = argparse.ArgumentParser(
         prog="slipwalk",
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     common = _common_parser()
-    for module in (walk, estimate, example_log, config_cmd, bench):
+    for module in (walk, course, estimate, example_log, config_cmd, bench):
         module.add_parser(sub, common)
     return parser
 
@@ -67,6 +67,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     _setup_logging(args.verbose, args.quiet)
     try:
         config = args.config or getattr(args, "default_config", None)
+        if getattr(args, "config_from_name", False):
+            from slipwalk.commands.course import resolve_scenario
+
+            if args.config:
+                raise UserError("course: give the scenario as NAME, not with --config")
+            config = resolve_scenario(args.name)
         settings = load_config(Settings, config, args.overrides)
         status: int = args.run(args, settings)
     except UserError as exc:

@@ -15,6 +15,7 @@ from estimation.config import EstimatorConfig, LogConfig
 from estimation.state_config import AttitudeConfig, ComEstimatorConfig
 from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 from slipwalk.config import config_section, setting
+from slipwalk.course_config import CourseConfig
 from slipwalk.errors import FieldError
 from slipwalk.metrics_config import MetricsConfig
 from slipwalk.run_config import RunConfig
@@ -54,6 +55,9 @@ class Settings:
     run: RunConfig = setting(default_factory=RunConfig, unit="-", doc="one closed-loop run")
     metrics: MetricsConfig = setting(
         default_factory=MetricsConfig, unit="-", doc="slip events and prediction metrics"
+    )
+    course: CourseConfig = setting(
+        default_factory=CourseConfig, unit="-", doc="what a course's mu grid varies"
     )
 
     def _check(self) -> None:

@@ -1,0 +1,339 @@
+"""``slipwalk course``: every (mode, mu, seed) of a course, in parallel, and its headline figures.
+
+A course is a scenario (``configs/scenarios/NAME.toml``) whose ``[course]`` section says what
+the mu grid sets: a floor patch's coefficient (``vary = "patch"``), the lower end of a random
+patchwork's range (``"patchwork_min"``, the floor's layout seeded by the run's seed), or
+nothing (``"none"``). Each run is a :func:`~slipwalk.walk_run.run_walk` in its own process,
+written to ``DIR/runs/<mode>_mu<mu>_s<seed>/``; a row per run goes to ``DIR/runs.csv`` as it
+finishes. A run whose ``metrics.json`` exists is not run again (resume); a run that crashes
+is recorded with its error and the others go on.
+
+Headline figures (``DIR/course.json``):
+
+* **mu_crit** per mode: the lowest grid mu that is crossed (the goal reached without a fall)
+  in every seed, and every higher grid mu too (a monotone definition, so that one lucky mu
+  below a failing one does not count); ``null`` when no grid mu qualifies;
+* the ratios mu_crit(slip_aware) / mu_crit(none) and slip_aware / oracle;
+* per (mode, mu): falls, crossings, walking speed, time to the goal, slip events and
+  distance, prediction recall, precision, median lead time, false alarms per step,
+  controller utilization, friction-estimate error;
+* the speed of slip_aware against none at the grid's highest mu (the nominal floor).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+import math
+import multiprocessing
+import statistics
+import traceback
+from collections.abc import Iterable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from slipwalk.course_config import CourseConfig
+from slipwalk.errors import UserError
+from slipwalk.outputs import prepare_out_dir, write_json
+from slipwalk.progress import ProgressBar
+
+__all__ = [
+    "CourseConfig",
+    "RunSpec",
+    "apply_mu",
+    "course_summary",
+    "mu_crit",
+    "parse_seeds",
+    "run_course",
+]
+
+logger = logging.getLogger(__name__)
+
+MODES = ("none", "slip_aware", "oracle")
+CSV_FIELDS = (
+    "run",
+    "mode",
+    "mu",
+    "seed",
+    "status",
+    "error",
+    "fell",
+    "fall_time_s",
+    "crossed",
+    "time_to_goal_s",
+    "distance_m",
+    "duration_s",
+    "walking_speed_mps",
+    "mean_speed_mps",
+    "slip_events",
+    "slip_distance_m",
+    "peak_slip_speed_mps",
+    "recall",
+    "precision",
+    "lead_time_s_median",
+    "false_alarms_per_step",
+    "controller_utilization",
+    "mu_error_mae",
+    "lower_bound_ok_share",
+    "qp_failures",
+    "slip_reactions",
+    "sigma_min_reached",
+    "real_time_factor",
+)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a course."""
+
+    mode: str
+    mu: float
+    seed: int
+
+    @property
+    def name(self) -> str:
+        """Folder name: ``slip_aware_mu0.050_s3``."""
+        return f"{self.mode}_mu{self.mu:.3f}_s{self.seed}"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"1,3,5"`` or ``"0-4,10"`` to a list of seeds."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "-" in part:
+                lo, hi = part.split("-", 1)
+                seeds.extend(range(int(lo), int(hi) + 1))
+            else:
+                seeds.append(int(part))
+    except ValueError:
+        raise UserError(f"--seeds {text!r}: expected seeds like 0-9 or 1,3,5") from None
+    if not seeds or any(s < 0 for s in seeds):
+        raise UserError(f"--seeds {text!r}: expected non-negative seeds like 0-9")
+    return sorted(set(seeds))
+
+
+def apply_mu(settings: Any, mu: float, seed: int) -> Any:
+    """The settings of one run: the grid's mu where the course says, the run's seed."""
+    course: CourseConfig = settings.course
+    floor = settings.floor
+    if course.vary == "patch":
+        if course.patch_index >= len(floor.patches):
+            raise UserError(
+                f"course.patch_index = {course.patch_index}: the floor has "
+                f"{len(floor.patches)} patches"
+            )
+        patches = list(floor.patches)
+        patches[course.patch_index] = dataclasses.replace(patches[course.patch_index], mu=mu)
+        floor = dataclasses.replace(floor, patches=tuple(patches))
+    elif course.vary == "patchwork_min":
+        gen = floor.generator
+        hi = max(gen.mu_range[1], mu)
+        floor = dataclasses.replace(
+            floor, generator=dataclasses.replace(gen, mu_range=(mu, hi), seed=seed)
+        )
+    run = dataclasses.replace(settings.run, seed=seed, progress=False)
+    return dataclasses.replace(settings, floor=floor, run=run)
+
+
+def _row(spec: RunSpec, metrics: dict[str, Any] | None, error: str = "") -> dict[str, Any]:
+    row: dict[str, Any] = {"run": spec.name, "mode": spec.mode, "mu": spec.mu, "seed": spec.seed}
+    if metrics is None:
+        row.update(status="error", error=error)
+        return row
+    row["status"] = "interrupted" if metrics.get("interrupted") else "ok"
+    row["error"] = ""
+    for key in CSV_FIELDS[6:]:
+        if key == "crossed":
+            continue
+        row[key] = metrics.get(key)
+    row["crossed"] = bool(not metrics.get("fell") and metrics.get("time_to_goal_s") is not None)
+    return row
+
+
+def _run_one(settings: Any, spec: RunSpec, out: str) -> dict[str, Any]:
+    """Worker: one walk; never raises (the error is returned in the row)."""
+    logging.getLogger().setLevel(logging.ERROR)
+    from slipwalk.walk_run import run_walk
+
+    try:
+        metrics = run_walk(apply_mu(settings, spec.mu, spec.seed), out, progress=False)
+        return _row(spec, metrics)
+    except KeyboardInterrupt:
+        return _row(spec, None, "interrupted")
+    except Exception as exc:  # a crashed run must not take the others down
+        return _row(spec, None, f"{type(exc).__name__}: {exc} | {traceback.format_exc(limit=3)}")
+
+
+def _finished(path: Path) -> dict[str, Any] | None:
+    try:
+        metrics = json.loads((path / "metrics.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return None if metrics.get("interrupted") else metrics
+
+
+def run_course(
+    settings: Any,
+    out_dir: str | Path,
+    *,
+    modes: Sequence[str],
+    mu_grid: Sequence[float],
+    seeds: Sequence[int],
+    jobs: int,
+    progress: bool | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) a course and write ``runs.csv``, ``course.json`` and ``course.png``."""
+    for m in modes:
+        if m not in MODES:
+            raise UserError(f"--modes: unknown mode {m!r} (known: {', '.join(MODES)})")
+    if settings.course.vary == "none":
+        mu_grid = [math.nan]
+    out = prepare_out_dir(out_dir)
+    (out / "runs").mkdir(exist_ok=True)
+    specs = [RunSpec(m, float(mu), int(s)) for m in modes for mu in mu_grid for s in seeds]
+    rows: list[dict[str, Any]] = []
+    todo: list[RunSpec] = []
+    for spec in specs:
+        done = _finished(out / "runs" / spec.name)
+        if done is not None:
+            rows.append(_row(spec, done))
+        else:
+            todo.append(spec)
+    logger.info("%d runs, %d already done", len(specs), len(specs) - len(todo))
+    csv_path = out / "runs.csv"
+    with csv_path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, CSV_FIELDS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow(row)
+        fh.flush()
+        bar = ProgressBar(len(specs), "course", "runs", enabled=progress)
+        bar.update(len(rows))
+        ctx = multiprocessing.get_context("spawn")
+        try:
+            with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
+                futures: dict[Future[dict[str, Any]], RunSpec] = {
+                    pool.submit(_run_one, settings, spec, str(out / "runs" / spec.name)): spec
+                    for spec in todo
+                }
+                for fut in as_completed(futures):
+                    row = fut.result()
+                    rows.append(row)
+                    writer.writerow(row)
+                    fh.flush()
+                    bar.update(len(rows), f"last: {row['run']} {row['status']}")
+        finally:
+            bar.close()
+    summary = course_summary(rows, modes, mu_grid)
+    summary["course"] = {
+        "vary": settings.course.vary,
+        "modes": list(modes),
+        "mu_grid": [None if math.isnan(m) else m for m in mu_grid],
+        "seeds": list(seeds),
+    }
+    write_json(out / "course.json", summary)
+    try:
+        from slipwalk.plots import plot_course
+
+        plot_course(summary, out / "course.png")
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
+        logger.warning("no plot: %s", exc)
+    return summary
+
+
+def _median(values: Iterable[Any]) -> float | None:
+    vals = [float(v) for v in values if v is not None and v != "" and math.isfinite(float(v))]
+    return statistics.median(vals) if vals else None
+
+
+def _mean(values: Iterable[Any]) -> float | None:
+    vals = [float(v) for v in values if v is not None and v != "" and math.isfinite(float(v))]
+    return statistics.fmean(vals) if vals else None
+
+
+def mu_crit(crossed_by_mu: dict[float, bool]) -> float | None:
+    """The lowest mu crossed in every seed, with every higher mu crossed too (None if none)."""
+    best = None
+    for mu in sorted(crossed_by_mu, reverse=True):
+        if not crossed_by_mu[mu]:
+            break
+        best = mu
+    return best
+
+
+def course_summary(
+    rows: Sequence[dict[str, Any]], modes: Sequence[str], mu_grid: Sequence[float]
+) -> dict[str, Any]:
+    """Aggregate the per-run rows into the figures of ``course.json``."""
+    per_mode: dict[str, Any] = {}
+    for mode in modes:
+        cells = []
+        crossed_by_mu: dict[float, bool] = {}
+        for mu in mu_grid:
+            runs = [
+                r
+                for r in rows
+                if r["mode"] == mode
+                and (
+                    (math.isnan(mu) and (r["mu"] is None or math.isnan(float(r["mu"]))))
+                    or (not math.isnan(mu) and float(r["mu"]) == mu)
+                )
+            ]
+            ok = [r for r in runs if r["status"] == "ok"]
+            falls = sum(bool(r["fell"]) for r in ok)
+            crossed = sum(bool(r["crossed"]) for r in ok)
+            if not math.isnan(mu):
+                crossed_by_mu[mu] = bool(ok) and crossed == len(runs)
+            cells.append(
+                {
+                    "mu": None if math.isnan(mu) else mu,
+                    "runs": len(runs),
+                    "errors": len(runs) - len(ok),
+                    "falls": falls,
+                    "crossed": crossed,
+                    "walking_speed_mps": _mean(r.get("walking_speed_mps") for r in ok),
+                    "time_to_goal_s": _median(r.get("time_to_goal_s") for r in ok),
+                    "slip_events": _mean(r.get("slip_events") for r in ok),
+                    "slip_distance_m": _mean(r.get("slip_distance_m") for r in ok),
+                    "recall": _mean(r.get("recall") for r in ok),
+                    "precision": _mean(r.get("precision") for r in ok),
+                    "lead_time_s_median": _median(r.get("lead_time_s_median") for r in ok),
+                    "false_alarms_per_step": _mean(r.get("false_alarms_per_step") for r in ok),
+                    "controller_utilization": _mean(r.get("controller_utilization") for r in ok),
+                    "mu_error_mae": _mean(r.get("mu_error_mae") for r in ok),
+                }
+            )
+        per_mode[mode] = {
+            "mu_crit": mu_crit(crossed_by_mu) if crossed_by_mu else None,
+            "grid": cells,
+        }
+    summary: dict[str, Any] = {"modes": per_mode}
+
+    def crit(m: str) -> float | None:
+        return per_mode.get(m, {}).get("mu_crit")
+
+    ratios: dict[str, float | None] = {}
+    if crit("slip_aware") is not None and crit("none"):
+        ratios["mu_crit_slip_aware_over_none"] = crit("slip_aware") / crit("none")  # type: ignore[operator]
+    if crit("slip_aware") is not None and crit("oracle"):
+        ratios["mu_crit_slip_aware_over_oracle"] = crit("slip_aware") / crit("oracle")  # type: ignore[operator]
+    valid_grid = [m for m in mu_grid if not math.isnan(m)]
+    if valid_grid and "none" in per_mode and "slip_aware" in per_mode:
+        top = max(valid_grid)
+        base = next(c for c in per_mode["none"]["grid"] if c["mu"] == top)
+        aware = next(c for c in per_mode["slip_aware"]["grid"] if c["mu"] == top)
+        if base["walking_speed_mps"] and aware["walking_speed_mps"] is not None:
+            ratios[f"speed_slip_aware_over_none_at_mu_{top:g}"] = (
+                aware["walking_speed_mps"] / base["walking_speed_mps"]
+            )
+        ratios[f"false_alarms_per_step_slip_aware_at_mu_{top:g}"] = aware["false_alarms_per_step"]
+    summary["headline"] = ratios
+    return summary
