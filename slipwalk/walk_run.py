@@ -35,7 +35,7 @@ logger = logging.getLogger(__name__)
 _FALLBACK_CODES = {"": 0, "hold": 1, "gravity": 2}
 
 
-def log_columns(n_axes: int) -> list[Column]:
+def log_columns(n_axes: int, n_joints: int) -> list[Column]:
     """The columns of a walk log (see the README's "Run logs")."""
     c = Column
     cols = [
@@ -56,6 +56,13 @@ def log_columns(n_axes: int) -> list[Column]:
         c("base_velocity", (3,), "f8", "m/s", "ground truth: root frame velocity, world"),
         c("com_position", (3,), "f8", "m", "ground truth: CoM, world"),
         c("com_velocity", (3,), "f8", "m/s", "ground truth: CoM velocity, world"),
+        c(
+            "joint_positions",
+            (n_joints,),
+            "f4",
+            "rad",
+            "ground truth: joint positions, in the order of the robot's joint_names (for replays)",
+        ),
         c("est_base_position", (3,), "f8", "m", "estimated root frame origin, world"),
         c("est_base_velocity", (3,), "f8", "m/s", "estimated root frame velocity, world"),
         c("est_com_position", (3,), "f8", "m", "estimated CoM (model at the estimated state)"),
@@ -174,6 +181,7 @@ class _Logger:
         b["base_velocity"][k] = truth.base_linear_velocity_in_world
         b["com_position"][k] = truth.com_position_in_world
         b["com_velocity"][k] = truth.com_velocity_in_world
+        b["joint_positions"][k] = truth.joint_positions
         est = loop.estimator
         b["est_base_position"][k] = est.position
         b["est_base_velocity"][k] = est.velocity
@@ -271,7 +279,8 @@ def run_walk(
     start_xy = loop.truth.base_position_in_world[:2].copy()
     wall0 = time.perf_counter()
     ticks = 0
-    with RunLogWriter(out / "log", log_columns(n_axes), settings.run.flush_every) as writer:
+    columns = log_columns(n_axes, loop.description.n_joints)
+    with RunLogWriter(out / "log", columns, settings.run.flush_every) as writer:
         rows = _Logger(loop, writer)
         try:
             for _ in range(n_ticks):
