@@ -123,7 +123,6 @@ class AdaptiveKalmanFilter:
         "_C",
         "_CP",
         "_CPCT",
-        "_CPCT_diag",
         "_CT",
         "_KCP",
         "_N_Q",
@@ -141,26 +140,24 @@ class AdaptiveKalmanFilter:
         "_R0",
         "_R_diag",
         "_R_is_diagonal",
+        "_R_rows",
         "_S",
-        "_S_diag",
         "_S_inv",
+        "_S_inv_flat",
         "_a1",
         "_a2",
-        "_dl",
         "_e",
         "_e_bar",
-        "_e_bar_new",
         "_inv_nq",
         "_inv_nq1",
         "_inv_nr",
         "_inv_nr1",
         "_k_gain",
-        "_lam",
         "_lam_bar",
         "_n_nz",
-        "_r_new",
+        "_q_diag",
+        "_r_diag",
         "_t_nx",
-        "_t_nz",
         "_u",
         "_uz",
         "_x",
@@ -238,7 +235,6 @@ class AdaptiveKalmanFilter:
         self._x_out.flags.writeable = False
         self._xp = np.zeros(nx, dtype=f8)
         self._t_nx = np.zeros(nx, dtype=f8)
-        self._t_nz = np.zeros(nz, dtype=f8)
         self._P = np.zeros((nx, nx), dtype=f8)
         self._Pm = np.zeros((nx, nx), dtype=f8)
         self._AP = np.zeros((nx, nx), dtype=f8)
@@ -251,20 +247,20 @@ class AdaptiveKalmanFilter:
         self._CPCT = np.zeros((nz, nz), dtype=f8)
         self._S = np.zeros((nz, nz), dtype=f8)
         self._S_inv = np.zeros((nz, nz), dtype=f8)
+        self._S_inv_flat = self._S_inv.reshape(-1)
         self._k_gain = np.zeros((nx, nz), dtype=f8)
         self._e = np.zeros(nz, dtype=f8)
-        self._e_bar = np.zeros(nz, dtype=f8)
-        self._e_bar_new = np.zeros(nz, dtype=f8)
-        self._r_new = np.zeros(nz, dtype=f8)
-        self._lam = np.zeros(nx, dtype=f8)
-        self._lam_bar = np.zeros(nx, dtype=f8)
-        self._dl = np.zeros(nx, dtype=f8)
         self._P_diag = _diag_view(self._P)
         self._APAT_diag = _diag_view(self._APAT)
         self._Q_diag = _diag_view(self._Q)
         self._R_diag = _diag_view(self._R)
-        self._CPCT_diag = _diag_view(self._CPCT)
-        self._S_diag = _diag_view(self._S)
+        # The vector statistics as Python floats (cheaper than numpy calls at these sizes):
+        # running means (Eqs. 32, 38), and mirrors of diag(Q), diag(R) and (fixed filter) R.
+        self._e_bar: list[float] = []
+        self._lam_bar: list[float] = []
+        self._q_diag: list[float] = []
+        self._r_diag: list[float] = []
+        self._R_rows: list[list[float]] = []
         self._Q_is_diagonal = False
         self._R_is_diagonal = False
         self.valid = True
@@ -283,8 +279,11 @@ class AdaptiveKalmanFilter:
         np.copyto(self._P, self._P0)
         np.copyto(self._Q, self._Q0)
         np.copyto(self._R, self._R0)
-        self._e_bar.fill(0.0)
-        self._lam_bar.fill(0.0)
+        self._e_bar = [0.0] * self.nz
+        self._lam_bar = [0.0] * self.nx
+        self._q_diag = self._Q_diag.tolist()
+        self._r_diag = self._R_diag.tolist()
+        self._R_rows = self._R.tolist()
         self._Q_is_diagonal = bool(np.count_nonzero(self._Q0 - np.diag(np.diag(self._Q0))) == 0)
         self._R_is_diagonal = bool(np.count_nonzero(self._R0 - np.diag(np.diag(self._R0))) == 0)
         self.valid = True
@@ -355,34 +354,35 @@ class AdaptiveKalmanFilter:
     # One sample
     # ----------------------------------------------------------------------------------------
 
-    def _invert_innovation(self) -> bool:
-        """Write :math:`S^{-1}` into ``_S_inv``; False if ``S`` is singular or not finite."""
+    def _invert_innovation(self, S: list[list[float]]) -> bool:
+        """Write :math:`S^{-1}` into ``_S_inv``; False if ``S`` is singular or not finite.
+
+        ``S`` is given as rows of Python floats; 1 and 2 measurements are inverted in closed
+        form, more by a Cholesky factorization.
+        """
         nz = self._n_nz
-        S = self._S
         if nz == 1:
-            s = float(S[0, 0])
+            s = S[0][0]
             if not (_isfinite(s) and s > 0.0):
                 return False
-            self._S_inv[0, 0] = 1.0 / s
+            self._S_inv_flat[0] = 1.0 / s
             return True
         if nz == 2:
-            (s00, s01), (s10, s11) = S.tolist()
+            (s00, s01), (s10, s11) = S
             det = s00 * s11 - s01 * s10
             if not (_isfinite(det) and s00 > 0.0 and s11 > 0.0):
                 return False
             if not det > _SINGULAR_RTOL * s00 * s11:
                 return False
             inv = 1.0 / det
-            Si = self._S_inv
-            Si[0, 0] = s11 * inv
-            Si[0, 1] = -s01 * inv
-            Si[1, 0] = -s10 * inv
-            Si[1, 1] = s00 * inv
+            self._S_inv_flat[:] = (s11 * inv, -s01 * inv, -s10 * inv, s00 * inv)
             return True
-        if not np.all(np.isfinite(S)):
+        S_arr = self._S
+        S_arr[...] = S
+        if not np.all(np.isfinite(S_arr)):
             return False
         try:
-            L = np.linalg.cholesky(S)
+            L = np.linalg.cholesky(S_arr)
         except np.linalg.LinAlgError:
             return False
         pivots = np.diag(L)
@@ -417,6 +417,24 @@ class AdaptiveKalmanFilter:
             )
         ub[...] = u
         zb[...] = z
+        return self._step()
+
+    def _update_from_floats(self, uz: tuple[float, ...]) -> FloatArray:
+        """:meth:`update` with ``u`` and ``z`` given as one tuple of nu + nz floats.
+
+        For callers in this package that already hold the values as floats (no shape check
+        beyond the length).
+        """
+        self.samples += 1
+        self._uz[:] = uz
+        return self._step()
+
+    def _step(self) -> FloatArray:
+        """Eqs. 24-38 for the input and measurement in ``_u`` and ``_z``.
+
+        The matrix products are numpy calls; the element-wise updates of the vector statistics
+        (Eqs. 29-32 and 34-38) are Python floats, with the same operations in the same order.
+        """
         if not all(map(_isfinite, self._uz.tolist())):
             self.valid = False
             self.invalid_count += 1
@@ -427,7 +445,7 @@ class AdaptiveKalmanFilter:
         P, Pm = self._P, self._Pm
         # Eq. 24: a priori state.
         matmul(self._A, x, out=xp)
-        matmul(self._B, ub, out=t_nx)
+        matmul(self._B, self._u, out=t_nx)
         xp += t_nx
         # Eq. 25: a priori covariance; A P_{k-1} A^T is kept for Eq. 35.
         matmul(self._A, P, out=self._AP)
@@ -436,32 +454,33 @@ class AdaptiveKalmanFilter:
         # Eq. 28: residual.
         e = self._e
         matmul(self._C, xp, out=e)
-        np.subtract(zb, e, out=e)
-        CP, CPCT, S = self._CP, self._CPCT, self._S
+        np.subtract(self._z, e, out=e)
+        CP, CPCT = self._CP, self._CPCT
         matmul(self._C, Pm, out=CP)
         matmul(CP, self._CT, out=CPCT)
+        S = CPCT.tolist()  # becomes the innovation covariance C P^- C^T + R_k
+        nz = self._n_nz
         if self.adaptive:
             # Eq. 32: running mean of the residual (committed only if S is invertible).
-            e_bar_new, r_new = self._e_bar_new, self._r_new
-            np.multiply(self._e_bar, self._a1, out=e_bar_new)
-            np.multiply(e, self._inv_nr, out=r_new)
-            e_bar_new += r_new
-            # Eqs. 29-31: diagonal of alpha_1 R_{k-1} + Delta R_k, in absolute value.
-            np.subtract(e, e_bar_new, out=r_new)
-            np.multiply(r_new, r_new, out=r_new)
-            r_new *= self._inv_nr1
-            t_nz = self._t_nz
-            np.multiply(self._CPCT_diag, self._inv_nr, out=t_nz)
-            r_new -= t_nz
-            np.multiply(self._R_diag, self._a1, out=t_nz)
-            r_new += t_nz
-            np.abs(r_new, out=r_new)
-            # Innovation covariance with R_k (diagonal).
-            np.copyto(S, CPCT)
-            self._S_diag += r_new
+            a1, inv_nr, inv_nr1 = self._a1, self._inv_nr, self._inv_nr1
+            e_list = e.tolist()
+            e_bar_new = [0.0] * nz
+            r_new = [0.0] * nz
+            for i in range(nz):
+                e_i = e_list[i]
+                e_bar_i = self._e_bar[i] * a1 + e_i * inv_nr
+                # Eqs. 29-31: diagonal of alpha_1 R_{k-1} + Delta R_k, in absolute value.
+                d = e_i - e_bar_i
+                r_i = abs(d * d * inv_nr1 - S[i][i] * inv_nr + self._r_diag[i] * a1)
+                e_bar_new[i] = e_bar_i
+                r_new[i] = r_i
+                S[i][i] += r_i  # innovation covariance with R_k (diagonal)
         else:
-            np.add(CPCT, self._R, out=S)
-        if not self._invert_innovation():
+            S = [
+                [c + r for c, r in zip(s_row, r_row, strict=True)]
+                for s_row, r_row in zip(S, self._R_rows, strict=True)
+            ]
+        if not self._invert_innovation(S):
             # Measurement update skipped: keep the prediction, hold the statistics.
             self.singular_count += 1
             if self.singular_count == 1 or self.singular_count % 1000 == 0:
@@ -474,11 +493,12 @@ class AdaptiveKalmanFilter:
             P *= 0.5
             return self._x_out
         if self.adaptive:
-            self._e_bar, self._e_bar_new = self._e_bar_new, self._e_bar
+            self._e_bar = e_bar_new
             if not self._R_is_diagonal:
                 self._R.fill(0.0)
                 self._R_is_diagonal = True
-            np.copyto(self._R_diag, self._r_new)
+            self._R_diag[:] = r_new
+            self._r_diag = r_new
         # Eq. 27: gain.
         K = self._k_gain
         matmul(Pm, self._CT, out=self._PCT)
@@ -493,28 +513,24 @@ class AdaptiveKalmanFilter:
         np.add(KCP, KCP.T, out=P)
         P *= 0.5
         if self.adaptive:
-            # Eqs. 37-38: state correction and its running mean.
-            lam, lam_bar, dl = self._lam, self._lam_bar, self._dl
-            np.subtract(x, xp, out=lam)
-            lam_bar *= self._a2
-            np.multiply(lam, self._inv_nq, out=dl)
-            lam_bar += dl
-            # Eqs. 34-36: diagonal of alpha_2 Q_{k-1} + Delta Q_k, in absolute value.
-            np.subtract(lam, lam_bar, out=dl)
-            np.multiply(dl, dl, out=dl)
-            dl *= self._inv_nq1
-            np.subtract(self._P_diag, self._APAT_diag, out=t_nx)
-            t_nx *= self._inv_nq
-            dl += t_nx
+            a2, inv_nq, inv_nq1 = self._a2, self._inv_nq, self._inv_nq1
+            lam_bar = self._lam_bar
+            q_diag = self._q_diag
+            x_list, xp_list = x.tolist(), xp.tolist()
+            p_diag, apat_diag = self._P_diag.tolist(), self._APAT_diag.tolist()
+            for i in range(self.nx):
+                # Eqs. 37-38: state correction and its running mean.
+                lam = x_list[i] - xp_list[i]
+                lam_bar_i = lam_bar[i] * a2 + lam * inv_nq
+                # Eqs. 34-36: diagonal of alpha_2 Q_{k-1} + Delta Q_k, in absolute value.
+                d = lam - lam_bar_i
+                dq = d * d * inv_nq1 + (p_diag[i] - apat_diag[i]) * inv_nq
+                lam_bar[i] = lam_bar_i
+                q_diag[i] = abs(q_diag[i] * a2 + dq)
             if not self._Q_is_diagonal:
-                q_diag = self._Q_diag.copy()
                 self._Q.fill(0.0)
-                np.copyto(self._Q_diag, q_diag)
                 self._Q_is_diagonal = True
-            Q_diag = self._Q_diag
-            Q_diag *= self._a2
-            Q_diag += dl
-            np.abs(Q_diag, out=Q_diag)
+            self._Q_diag[:] = q_diag
         return self._x_out
 
     def run_batch(self, u_seq: npt.ArrayLike, z_seq: npt.ArrayLike) -> FloatArray:

@@ -62,6 +62,7 @@ Eq. 14, :func:`base_rotation_from_imu`: :math:`A_b = A_I^w A_b^I`, with
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import numpy.typing as npt
@@ -83,11 +84,23 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
+#: A 3x3 matrix, row by row.
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+#: The upper triangle of a symmetric 3x3 matrix, row by row: (m00, m01, m02, m11, m12, m22).
+Sym3 = tuple[float, float, float, float, float, float]
+#: The covariance of stage 2 by blocks: the upper triangle of P_tt (6), P_tb row by row (9),
+#: the upper triangle of P_bb (6).
+Cov6 = tuple[float, ...]
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
 _sin = math.sin
 _cos = math.cos
+_ndarray = np.ndarray
+_FLOAT64 = np.dtype(np.float64)
+# Write n floats into a float64 numpy buffer: half the cost of a slice assignment from a tuple.
+_pack7 = struct.Struct("7d").pack_into
+_pack12 = struct.Struct("12d").pack_into
 
 
 # --------------------------------------------------------------------------------------------
@@ -106,18 +119,6 @@ def _quat_mul(a: Quat, b: Quat) -> Quat:
     )
 
 
-def _quat_exp(rx: float, ry: float, rz: float) -> Quat:
-    """The unit quaternion of the rotation vector (rx, ry, rz) (rad)."""
-    angle = _sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < 1e-8:
-        # Taylor expansion: sin(a/2)/a = 1/2 - a^2/48.
-        s = 0.5 - angle * angle / 48.0
-        return (1.0 - angle * angle / 8.0, rx * s, ry * s, rz * s)
-    half = 0.5 * angle
-    s = _sin(half) / angle
-    return (_cos(half), rx * s, ry * s, rz * s)
-
-
 def _quat_normalize(q: Quat) -> Quat:
     w, x, y, z = q
     n = _sqrt(w * w + x * x + y * y + z * z)
@@ -126,8 +127,40 @@ def _quat_normalize(q: Quat) -> Quat:
     return (w / n, x / n, y / n, z / n)
 
 
-def _rot_transposed(rx: float, ry: float, rz: float) -> tuple[Vec3, Vec3, Vec3]:
-    """:math:`\\exp(-[r]_\\times)`, the transpose of the rotation of vector r (Rodrigues)."""
+def _quat_times_exp(q: Quat, rx: float, ry: float, rz: float) -> Quat:
+    """:math:`q \\otimes \\exp(r / 2)`, normalized to the hemisphere w >= 0.
+
+    r = (rx, ry, rz) is a rotation vector (rad), in the frame of q. The quaternion of r,
+    the Hamilton product and the normalization are written out in one function (the filters'
+    hot path): :func:`_quat_mul` then :func:`_quat_normalize`, same operations.
+    """
+    # The unit quaternion (ew, ex, ey, ez) of r.
+    angle = _sqrt(rx * rx + ry * ry + rz * rz)
+    if angle < 1e-8:
+        # Taylor expansion: sin(a/2)/a = 1/2 - a^2/48.
+        s = 0.5 - angle * angle / 48.0
+        ew = 1.0 - angle * angle / 8.0
+    else:
+        half = 0.5 * angle
+        s = _sin(half) / angle
+        ew = _cos(half)
+    ex, ey, ez = rx * s, ry * s, rz * s
+    aw, ax, ay, az = q
+    w = aw * ew - ax * ex - ay * ey - az * ez
+    x = aw * ex + ax * ew + ay * ez - az * ey
+    y = aw * ey - ax * ez + ay * ew + az * ex
+    z = aw * ez + ax * ey - ay * ex + az * ew
+    n = _sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
+
+
+def _rot_transposed(rx: float, ry: float, rz: float) -> Mat3:
+    """:math:`\\exp(-[r]_\\times)`, the transpose of the rotation of vector r (Rodrigues).
+
+    Returned row by row as 9 floats (r00, r01, r02, r10, ..., r22).
+    """
     angle2 = rx * rx + ry * ry + rz * rz
     if angle2 < 1e-12:
         a = 1.0 - angle2 / 6.0
@@ -140,10 +173,10 @@ def _rot_transposed(rx: float, ry: float, rz: float) -> tuple[Vec3, Vec3, Vec3]:
     xx, yy, zz = rx * rx, ry * ry, rz * rz
     xy, xz, yz = rx * ry, rx * rz, ry * rz
     return (
-        (1.0 - b * (yy + zz), a * rz + b * xy, -a * ry + b * xz),
-        (-a * rz + b * xy, 1.0 - b * (xx + zz), a * rx + b * yz),
-        (a * ry + b * xz, -a * rx + b * yz, 1.0 - b * (xx + yy)),
-    )
+        1.0 - b * (yy + zz), a * rz + b * xy, -a * ry + b * xz,
+        -a * rz + b * xy, 1.0 - b * (xx + zz), a * rx + b * yz,
+        a * ry + b * xz, -a * rx + b * yz, 1.0 - b * (xx + yy),
+    )  # fmt: skip
 
 
 def _rot_from_quat(q: Quat) -> tuple[Vec3, Vec3, Vec3]:
@@ -175,9 +208,12 @@ def _rpy_from_rot(m: tuple[Vec3, Vec3, Vec3]) -> Vec3:
     return (math.atan2(m[2][1], m[2][2]), math.asin(s), math.atan2(m[1][0], m[0][0]))
 
 
-def _inv_spd3(m: list[list[float]]) -> tuple[Vec3, Vec3, Vec3] | None:
-    """Inverse of a symmetric 3x3 matrix by cofactors, None if singular or not finite."""
-    (a, b, c), (_, d, e), (_, _, f) = m
+def _inv_spd3(a: float, b: float, c: float, d: float, e: float, f: float) -> Sym3 | None:
+    """Inverse of the symmetric 3x3 matrix [[a, b, c], [b, d, e], [c, e, f]] by cofactors.
+
+    Both the argument and the result are upper triangles, row by row; None if the matrix is
+    singular or not finite.
+    """
     c00 = d * f - e * e
     c01 = c * e - b * f
     c02 = b * e - c * d
@@ -185,13 +221,8 @@ def _inv_spd3(m: list[list[float]]) -> tuple[Vec3, Vec3, Vec3] | None:
     if not (_isfinite(det) and det > 1e-12 * a * d * f and a > 0.0 and d > 0.0 and f > 0.0):
         return None
     inv = 1.0 / det
-    c11 = (a * f - c * c) * inv
-    c12 = (b * c - a * e) * inv
-    c22 = (a * d - b * b) * inv
-    c00 *= inv
-    c01 *= inv
-    c02 *= inv
-    return ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))
+    return (c00 * inv, c01 * inv, c02 * inv, (a * f - c * c) * inv, (b * c - a * e) * inv,
+            (a * d - b * b) * inv)  # fmt: skip
 
 
 def _as_quat(name: str, value: npt.ArrayLike) -> Quat:
@@ -263,10 +294,13 @@ def base_rotation_from_imu(
 
 def _vec3_or_none(value: npt.ArrayLike) -> Vec3 | None:
     """Three finite floats, or None if a value is not finite (shape errors raise)."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape != (3,):
-        raise ValueError(f"expected 3 items, got shape {arr.shape}")
-    x, y, z = arr.tolist()
+    if type(value) is _ndarray and value.dtype is _FLOAT64 and value.shape == (3,):
+        x, y, z = value.tolist()  # fast path: the usual input
+    else:
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != (3,):
+            raise ValueError(f"expected 3 items, got shape {arr.shape}")
+        x, y, z = arr.tolist()
     if _isfinite(x) and _isfinite(y) and _isfinite(z):
         return (x, y, z)
     return None
@@ -304,6 +338,8 @@ class GravityKalmanFilter:
 
     __slots__ = (
         "_P",
+        "_buf",
+        "_buf_mem",
         "_dt",
         "_g",
         "_g_out",
@@ -356,12 +392,16 @@ class GravityKalmanFilter:
         self._kappa2 = accel_inflation_gain**2
         self._gate = float(accel_gate)
         self._initial_var = float(initial_std) ** 2
-        self._g = np.zeros(3)
+        # The estimate is kept as Python floats (_gs, _ps) and published, after each update,
+        # to one numpy buffer that holds both the estimate and its covariance.
+        self._buf = np.zeros(12)
+        self._buf_mem = self._buf.data  # the same memory, for _pack12
+        self._g = self._buf[:3]
         self._g_out = self._g.view()
         self._g_out.flags.writeable = False
-        self._P = np.zeros((3, 3))
+        self._P = self._buf[3:].reshape(3, 3)
         self._gs: Vec3 = (0.0, 0.0, -self._gravity)
-        self._ps = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        self._ps: Sym3 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self.reset()
 
     @classmethod
@@ -456,7 +496,7 @@ class GravityKalmanFilter:
             self.accel_used = self.initialize(f)
             return
         dt = self._dt
-        (f00, f01, f02), (f10, f11, f12), (f20, f21, f22) = _rot_transposed(
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = _rot_transposed(
             w[0] * dt, w[1] * dt, w[2] * dt
         )
         hx, hy, hz = self._gs
@@ -489,7 +529,7 @@ class GravityKalmanFilter:
         s_inv = None
         if abs(dev) <= self._gate:
             r = self._r_base + self._kappa2 * dev * dev
-            s_inv = _inv_spd3([[m00 + r, m01, m02], [m01, m11 + r, m12], [m02, m12, m22 + r]])
+            s_inv = _inv_spd3(m00 + r, m01, m02, m11 + r, m12, m22 + r)
             if s_inv is None:
                 self.singular_count += 1
         if s_inv is None:
@@ -497,41 +537,33 @@ class GravityKalmanFilter:
             self._set((gx, gy, gz), (m00, m01, m02, m11, m12, m22))
             return
         self.accel_used = True
-        (i00, i01, i02), (_, i11, i12), (_, _, i22) = s_inv
-        # M = P^- S^-1 = -K (H = -I).
+        i00, i01, i02, i11, i12, i22 = s_inv
+        # M = P^- S^-1 = -K (H = -I). P^- and S = P^- + r I commute, so M is symmetric: its
+        # upper triangle.
         k00 = m00 * i00 + m01 * i01 + m02 * i02
         k01 = m00 * i01 + m01 * i11 + m02 * i12
         k02 = m00 * i02 + m01 * i12 + m02 * i22
-        k10 = m01 * i00 + m11 * i01 + m12 * i02
         k11 = m01 * i01 + m11 * i11 + m12 * i12
         k12 = m01 * i02 + m11 * i12 + m12 * i22
-        k20 = m02 * i00 + m12 * i01 + m22 * i02
-        k21 = m02 * i01 + m12 * i11 + m22 * i12
         k22 = m02 * i02 + m12 * i12 + m22 * i22
         yx, yy, yz = fx + gx, fy + gy, fz + gz
         g_new = (
             gx - (k00 * yx + k01 * yy + k02 * yz),
-            gy - (k10 * yx + k11 * yy + k12 * yz),
-            gz - (k20 * yx + k21 * yy + k22 * yz),
+            gy - (k01 * yx + k11 * yy + k12 * yz),
+            gz - (k02 * yx + k12 * yy + k22 * yz),
         )
-        # P = (I - K H) P^- = P^- - M P^-, symmetrized.
-        p_new = (
-            m00 - (k00 * m00 + k01 * m01 + k02 * m02),
-            m01 - 0.5 * (k00 * m01 + k01 * m11 + k02 * m12 + k10 * m00 + k11 * m01 + k12 * m02),
-            m02 - 0.5 * (k00 * m02 + k01 * m12 + k02 * m22 + k20 * m00 + k21 * m01 + k22 * m02),
-            m11 - (k10 * m01 + k11 * m11 + k12 * m12),
-            m12 - 0.5 * (k10 * m02 + k11 * m12 + k12 * m22 + k20 * m01 + k21 * m11 + k22 * m12),
-            m22 - (k20 * m02 + k21 * m12 + k22 * m22),
-        )
+        # P = (I - K H) P^- = (I - M) P^- = r S^-1 P^- = r M (since I - M = r S^-1): exact,
+        # symmetric, and free of the cancellation of P^- - M P^- when M is close to I.
+        p_new = (r * k00, r * k01, r * k02, r * k11, r * k12, r * k22)
         self._set(g_new, p_new)
 
-    def _set(self, g: Vec3, p: tuple[float, float, float, float, float, float]) -> None:
-        """Store the estimate and its covariance (upper triangle, row by row)."""
+    def _set(self, g: Vec3, p: Sym3) -> None:
+        """Store the estimate and its covariance (upper triangle, row by row), and publish both."""
         self._gs = g
         self._ps = p
-        self._g[:] = g
+        gx, gy, gz = g
         p00, p01, p02, p11, p12, p22 = p
-        self._P[...] = ((p00, p01, p02), (p01, p11, p12), (p02, p12, p22))
+        _pack12(self._buf_mem, 0, gx, gy, gz, p00, p01, p02, p01, p11, p12, p02, p12, p22)
 
 
 # --------------------------------------------------------------------------------------------
@@ -557,34 +589,29 @@ class QuaternionEKF:
         valid: Whether the last call had finite inputs.
         invalid_count: Number of skipped non-finite calls.
         singular_count: Number of corrections skipped for a singular innovation covariance.
+
+    Implementation: the state is kept as Python floats, which for these sizes are several
+    times faster than numpy calls: the quaternion ``_qs``, the bias ``_bs``, and the 6x6
+    covariance in 3x3 blocks, :math:`P = [[P_{\theta\theta}, P_{\theta b}],
+    [P_{\theta b}^T, P_{bb}]]`, as 21 floats ``_ps`` (:data:`Cov6`). The quaternion and the
+    bias are published to one numpy buffer (the read-only views) after each public call.
     """
 
     __slots__ = (
-        "_H",
-        "_IKH",
-        "_K",
-        "_K63",
-        "_K_blocks",
-        "_P",
-        "_P0",
-        "_PHt",
-        "_Phi",
-        "_PhiP",
-        "_Pi",
-        "_Q",
-        "_S",
-        "_S_inv",
-        "_b",
+        "_P0s",
         "_b_out",
+        "_bs",
+        "_buf",
+        "_buf_mem",
         "_dt",
-        "_dx",
-        "_eye6",
+        "_dt2",
         "_g_world_z",
-        "_q",
+        "_ps",
+        "_q_att",
+        "_q_bias",
         "_q_out",
+        "_qs",
         "_tilt_only",
-        "_tmp66",
-        "_y",
         "invalid_count",
         "singular_count",
         "valid",
@@ -614,47 +641,33 @@ class QuaternionEKF:
             if not (_isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         self._dt = float(dt)
+        self._dt2 = self._dt * self._dt
         self._g_world_z = -float(gravity)
-        self._q = np.array([1.0, 0.0, 0.0, 0.0])
-        self._q_out = self._q.view()
+        # Q = diag(q_att I, q_bias I).
+        self._q_att = float(gyro_noise_density) ** 2 * self._dt
+        self._q_bias = float(gyro_bias_random_walk) ** 2 * self._dt
+        tilt2 = float(initial_tilt_std) ** 2
+        yaw2 = float(initial_yaw_std) ** 2
+        bias2 = float(gyro_bias_initial_std) ** 2
+        self._P0s: Cov6 = (
+            tilt2, 0.0, 0.0, tilt2, 0.0, yaw2,  # P_tt
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,  # P_tb
+            bias2, 0.0, 0.0, bias2, 0.0, bias2,  # P_bb
+        )  # fmt: skip
+        self._ps: Cov6 = self._P0s
+        self._qs: Quat = (1.0, 0.0, 0.0, 0.0)
+        self._bs: Vec3 = (0.0, 0.0, 0.0)
+        self._buf = np.zeros(7)  # published (q, b)
+        self._buf_mem = self._buf.data  # the same memory, for _pack7
+        self._q_out = self._buf[:4].view()
         self._q_out.flags.writeable = False
-        self._b = np.zeros(3)
-        self._b_out = self._b.view()
+        self._b_out = self._buf[4:].view()
         self._b_out.flags.writeable = False
-        self._P0 = np.diag(
-            [
-                initial_tilt_std**2,
-                initial_tilt_std**2,
-                initial_yaw_std**2,
-                gyro_bias_initial_std**2,
-                gyro_bias_initial_std**2,
-                gyro_bias_initial_std**2,
-            ]
-        )
-        self._P = self._P0.copy()
-        self._Q = np.diag(
-            [gyro_noise_density**2 * self._dt] * 3 + [gyro_bias_random_walk**2 * self._dt] * 3
-        )
-        self._Phi = np.eye(6)
-        self._Phi[0:3, 3:6] = -self._dt * np.eye(3)
-        self._PhiP = np.zeros((6, 6))
-        self._tmp66 = np.zeros((6, 6))
-        self._H = np.zeros((3, 6))
-        self._PHt = np.zeros((6, 3))
-        self._S = np.zeros((3, 3))
-        self._S_inv = np.zeros((3, 3))
-        self._K = np.zeros((6, 3))
-        self._K_blocks = self._K.reshape(2, 3, 3)
-        self._y = np.zeros(3)
-        self._dx = np.zeros(6)
         self._tilt_only = bool(tilt_only)
-        self._Pi = np.zeros((3, 3))
-        self._K63 = np.zeros((6, 3))
-        self._IKH = np.zeros((6, 6))
-        self._eye6 = np.eye(6)
         self.valid = True
         self.invalid_count = 0
         self.singular_count = 0
+        self._publish()
 
     @classmethod
     def from_config(cls, cfg: AttitudeConfig) -> QuaternionEKF:
@@ -672,27 +685,34 @@ class QuaternionEKF:
 
     def reset(self) -> None:
         """Identity attitude, zero bias, initial covariance, zero counters."""
-        self._q[:] = (1.0, 0.0, 0.0, 0.0)
-        self._b.fill(0.0)
-        np.copyto(self._P, self._P0)
+        self._qs = (1.0, 0.0, 0.0, 0.0)
+        self._bs = (0.0, 0.0, 0.0)
+        self._ps = self._P0s
+        self._publish()
         self.valid = True
         self.invalid_count = 0
         self.singular_count = 0
 
     def initialize(self, quaternion: npt.ArrayLike, gyro_bias: npt.ArrayLike | None = None) -> None:
         """Set the attitude (and bias) and restore the initial covariance."""
-        self._q[:] = _as_quat("quaternion", quaternion)
+        q = _as_quat("quaternion", quaternion)
         if gyro_bias is not None:
             b = _vec3_or_none(gyro_bias)
             if b is None:
                 raise ValueError(f"gyro_bias must be finite, got {gyro_bias!r}")
-            self._b[:] = b
-        np.copyto(self._P, self._P0)
+            self._bs = b
+        self._qs = q
+        self._ps = self._P0s
+        self._publish()
+
+    def _publish(self) -> None:
+        """Copy the quaternion and the bias to the numpy buffer behind the views."""
+        _pack7(self._buf_mem, 0, *self._qs, *self._bs)
 
     @property
     def quaternion(self) -> FloatArray:
         """A copy of :math:`q` (w, x, y, z), world <- IMU, unit norm."""
-        return self._q.copy()
+        return self._q_out.copy()
 
     @property
     def quaternion_view(self) -> FloatArray:
@@ -702,7 +722,7 @@ class QuaternionEKF:
     @property
     def gyro_bias(self) -> FloatArray:
         """A copy of the gyro bias estimate, IMU frame (rad/s)."""
-        return self._b.copy()
+        return self._b_out.copy()
 
     @property
     def gyro_bias_view(self) -> FloatArray:
@@ -712,13 +732,23 @@ class QuaternionEKF:
     @property
     def P(self) -> FloatArray:
         """A copy of the error covariance of :math:`[\\delta\\theta, \\delta b]`, (6, 6)."""
-        return self._P.copy()
+        a00, a01, a02, a11, a12, a22, *b, d00, d01, d02, d11, d12, d22 = self._ps
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = b
+        return np.array(
+            [
+                [a00, a01, a02, b00, b01, b02],
+                [a01, a11, a12, b10, b11, b12],
+                [a02, a12, a22, b20, b21, b22],
+                [b00, b10, b20, d00, d01, d02],
+                [b01, b11, b21, d01, d11, d12],
+                [b02, b12, b22, d02, d12, d22],
+            ]
+        )
 
     @property
     def rotation_matrix(self) -> FloatArray:
         """:math:`A_I^w = R(q)`, rotation world <- IMU, shape (3, 3)."""
-        q = self._q.tolist()
-        return np.array(_rot_from_quat((q[0], q[1], q[2], q[3])))
+        return np.array(_rot_from_quat(self._qs))
 
     def predict(self, gyro_in_imu: npt.ArrayLike) -> FloatArray:
         """Propagate with one rate gyro sample (rad/s, IMU frame); returns the quaternion view.
@@ -732,27 +762,70 @@ class QuaternionEKF:
             return self._q_out
         self.valid = True
         self._predict(w)
+        self._publish()
         return self._q_out
 
     def _predict(self, w: Vec3) -> None:
+        """Propagation with a finite sample; the views are not updated (see :meth:`_publish`)."""
         dt = self._dt
-        bx, by, bz = self._b.tolist()
+        bx, by, bz = self._bs
         rx, ry, rz = (w[0] - bx) * dt, (w[1] - by) * dt, (w[2] - bz) * dt
-        q = self._q.tolist()
-        self._q[:] = _quat_normalize(_quat_mul((q[0], q[1], q[2], q[3]), _quat_exp(rx, ry, rz)))
-        # Error dynamics: d(dtheta)/dt = -[w]x dtheta - db; discrete Phi = [[R^T, -T I], [0, I]].
-        Phi = self._Phi
-        Phi[0:3, 0:3] = _rot_transposed(rx, ry, rz)
-        np.matmul(Phi, self._P, out=self._PhiP)
-        np.matmul(self._PhiP, Phi.T, out=self._tmp66)
-        np.add(self._tmp66, self._Q, out=self._P)
+        self._qs = _quat_times_exp(self._qs, rx, ry, rz)
+        # Error dynamics: d(dtheta)/dt = -[w]x dtheta - db; discrete Phi = [[F, -T I], [0, I]]
+        # with F = R^T = exp(-[w T]x). By blocks, Phi P Phi^T + Q is
+        #   P_tt <- F P_tt F^T - T (F P_tb + (F P_tb)^T) + T^2 P_bb + q_att I,
+        #   P_tb <- F P_tb - T P_bb,     P_bb <- P_bb + q_bias I.
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = _rot_transposed(rx, ry, rz)
+        (a00, a01, a02, a11, a12, a22,
+         b00, b01, b02, b10, b11, b12, b20, b21, b22,
+         d00, d01, d02, d11, d12, d22) = self._ps  # fmt: skip
+        T = dt
+        T2 = self._dt2
+        # C = F P_tb.
+        c00 = f00 * b00 + f01 * b10 + f02 * b20
+        c01 = f00 * b01 + f01 * b11 + f02 * b21
+        c02 = f00 * b02 + f01 * b12 + f02 * b22
+        c10 = f10 * b00 + f11 * b10 + f12 * b20
+        c11 = f10 * b01 + f11 * b11 + f12 * b21
+        c12 = f10 * b02 + f11 * b12 + f12 * b22
+        c20 = f20 * b00 + f21 * b10 + f22 * b20
+        c21 = f20 * b01 + f21 * b11 + f22 * b21
+        c22 = f20 * b02 + f21 * b12 + f22 * b22
+        # X = F P_tt.
+        x00 = f00 * a00 + f01 * a01 + f02 * a02
+        x01 = f00 * a01 + f01 * a11 + f02 * a12
+        x02 = f00 * a02 + f01 * a12 + f02 * a22
+        x10 = f10 * a00 + f11 * a01 + f12 * a02
+        x11 = f10 * a01 + f11 * a11 + f12 * a12
+        x12 = f10 * a02 + f11 * a12 + f12 * a22
+        x20 = f20 * a00 + f21 * a01 + f22 * a02
+        x21 = f20 * a01 + f21 * a11 + f22 * a12
+        x22 = f20 * a02 + f21 * a12 + f22 * a22
+        qa = self._q_att
+        qb = self._q_bias
+        self._ps = (
+            # P_tt = X F^T - T (C + C^T) + T^2 P_bb + q_att I (upper triangle).
+            x00 * f00 + x01 * f01 + x02 * f02 - T * (c00 + c00) + T2 * d00 + qa,
+            x00 * f10 + x01 * f11 + x02 * f12 - T * (c01 + c10) + T2 * d01,
+            x00 * f20 + x01 * f21 + x02 * f22 - T * (c02 + c20) + T2 * d02,
+            x10 * f10 + x11 * f11 + x12 * f12 - T * (c11 + c11) + T2 * d11 + qa,
+            x10 * f20 + x11 * f21 + x12 * f22 - T * (c12 + c21) + T2 * d12,
+            x20 * f20 + x21 * f21 + x22 * f22 - T * (c22 + c22) + T2 * d22 + qa,
+            # P_tb = C - T P_bb.
+            c00 - T * d00, c01 - T * d01, c02 - T * d02,
+            c10 - T * d01, c11 - T * d11, c12 - T * d12,
+            c20 - T * d02, c21 - T * d12, c22 - T * d22,
+            # P_bb + q_bias I.
+            d00 + qb, d01, d02, d11 + qb, d12, d22 + qb,
+        )  # fmt: skip
 
     def correct(self, gravity_in_imu: npt.ArrayLike, cov: npt.ArrayLike) -> FloatArray:
         """Correct with a measured gravity vector in the IMU frame (m/s^2).
 
         Args:
             gravity_in_imu: Measured :math:`g^I` (stage 1's estimate), shape (3,).
-            cov: Its covariance ((m/s^2)^2), shape (3, 3), symmetric positive definite.
+            cov: Its covariance ((m/s^2)^2), shape (3, 3), symmetric positive definite (only
+                its symmetric part is used).
 
         Returns:
             The quaternion view. Non-finite inputs are skipped and counted.
@@ -761,84 +834,144 @@ class QuaternionEKF:
         c = np.asarray(cov, dtype=np.float64)
         if c.shape != (3, 3):
             raise ValueError(f"cov must have shape (3, 3), got {c.shape}")
-        if z is None or not np.all(np.isfinite(c)):
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = c.tolist()
+        if z is None or not all(map(_isfinite, (c00, c01, c02, c10, c11, c12, c20, c21, c22))):
             self.valid = False
             self.invalid_count += 1
             return self._q_out
         self.valid = True
-        self._correct(z, c)
+        self._correct(z, (c00, 0.5 * (c01 + c10), 0.5 * (c02 + c20), c11, 0.5 * (c12 + c21), c22))
+        self._publish()
         return self._q_out
 
-    def _correct(self, z: Vec3, cov: FloatArray) -> None:
-        qw, qx, qy, qz = self._q.tolist()
-        b0, b1, b2 = self._b.tolist()
+    def _correct(self, z: Vec3, cov: Sym3) -> None:
+        """Correction with finite inputs; the views are not updated (see :meth:`_publish`).
+
+        With :math:`G = P H^T` (6x3), :math:`S = H G + R` and the optimal gain
+        :math:`M = G S^{-1}`, the gain used is :math:`K = \\Pi M` (``tilt_only``:
+        :math:`\\Pi = \\mathrm{blockdiag}(I - u u^T, I - u u^T)`, u the unit vertical in the IMU
+        frame; else :math:`\\Pi = I`). The covariance update, Joseph form for that gain,
+        :math:`(I - K H) P (I - K H)^T + K R K^T`, expands to
+
+        .. math::
+            P - \\Pi W - W \\Pi + \\Pi W \\Pi = P - W + E W E, \\qquad
+            W = M G^T = G S^{-1} G^T, \\quad E = I - \\Pi,
+
+        and since :math:`E = \\mathrm{blockdiag}(u u^T, u u^T)`, the block (i, j) of
+        :math:`E W E` is :math:`(u^T W_{ij} u)\\, u u^T`. With :math:`\\Pi = I` this is the
+        plain :math:`P - K H P`.
+        """
+        qw, qx, qy, qz = self._qs
         # h = R^T g^w = g_z * (third row of R).
         gz = self._g_world_z
         hx = gz * 2.0 * (qx * qz - qw * qy)
         hy = gz * 2.0 * (qy * qz + qw * qx)
         hz = gz * (1.0 - 2.0 * (qx * qx + qy * qy))
-        H = self._H
-        H[:, 0:3] = ((0.0, -hz, hy), (hz, 0.0, -hx), (-hy, hx, 0.0))  # [h]x
-        P = self._P
-        PHt = self._PHt
-        np.matmul(P, H.T, out=PHt)
-        S = self._S
-        np.matmul(H, PHt, out=S)
-        S += cov
-        m = S.tolist()
+        (a00, a01, a02, a11, a12, a22,
+         b00, b01, b02, b10, b11, b12, b20, b21, b22,
+         d00, d01, d02, d11, d12, d22) = self._ps  # fmt: skip
+        # G = P H^T with H = [[h]x, 0]: row r of G is h x (P[r, 0], P[r, 1], P[r, 2]), the
+        # rows of P_tt for r < 3 and the columns of P_tb for r >= 3.
+        g00, g01, g02 = hy * a02 - hz * a01, hz * a00 - hx * a02, hx * a01 - hy * a00
+        g10, g11, g12 = hy * a12 - hz * a11, hz * a01 - hx * a12, hx * a11 - hy * a01
+        g20, g21, g22 = hy * a22 - hz * a12, hz * a02 - hx * a22, hx * a12 - hy * a02
+        g30, g31, g32 = hy * b20 - hz * b10, hz * b00 - hx * b20, hx * b10 - hy * b00
+        g40, g41, g42 = hy * b21 - hz * b11, hz * b01 - hx * b21, hx * b11 - hy * b01
+        g50, g51, g52 = hy * b22 - hz * b12, hz * b02 - hx * b22, hx * b12 - hy * b02
+        # S = H G + R = [h]x (rows 0-2 of G) + R (upper triangle).
+        r00, r01, r02, r11, r12, r22 = cov
         s_inv = _inv_spd3(
-            [
-                [m[0][0], 0.5 * (m[0][1] + m[1][0]), 0.5 * (m[0][2] + m[2][0])],
-                [0.0, m[1][1], 0.5 * (m[1][2] + m[2][1])],
-                [0.0, 0.0, m[2][2]],
-            ]
+            hy * g20 - hz * g10 + r00,
+            hy * g21 - hz * g11 + r01,
+            hy * g22 - hz * g12 + r02,
+            hz * g01 - hx * g21 + r11,
+            hz * g02 - hx * g22 + r12,
+            hx * g12 - hy * g02 + r22,
         )
         if s_inv is None:
             self.singular_count += 1
             return
-        Si = self._S_inv
-        Si[...] = s_inv
-        K = self._K
-        np.matmul(PHt, Si, out=K)
-        tmp = self._tmp66
+        i00, i01, i02, i11, i12, i22 = s_inv
+        # M = G S^-1, row by row.
+        m00 = g00 * i00 + g01 * i01 + g02 * i02
+        m01 = g00 * i01 + g01 * i11 + g02 * i12
+        m02 = g00 * i02 + g01 * i12 + g02 * i22
+        m10 = g10 * i00 + g11 * i01 + g12 * i02
+        m11 = g10 * i01 + g11 * i11 + g12 * i12
+        m12 = g10 * i02 + g11 * i12 + g12 * i22
+        m20 = g20 * i00 + g21 * i01 + g22 * i02
+        m21 = g20 * i01 + g21 * i11 + g22 * i12
+        m22 = g20 * i02 + g21 * i12 + g22 * i22
+        m30 = g30 * i00 + g31 * i01 + g32 * i02
+        m31 = g30 * i01 + g31 * i11 + g32 * i12
+        m32 = g30 * i02 + g31 * i12 + g32 * i22
+        m40 = g40 * i00 + g41 * i01 + g42 * i02
+        m41 = g40 * i01 + g41 * i11 + g42 * i12
+        m42 = g40 * i02 + g41 * i12 + g42 * i22
+        m50 = g50 * i00 + g51 * i01 + g52 * i02
+        m51 = g50 * i01 + g51 * i11 + g52 * i12
+        m52 = g50 * i02 + g51 * i12 + g52 * i22
+        # Correction M y of [dtheta, db], innovation y = z - h.
+        yx, yy, yz = z[0] - hx, z[1] - hy, z[2] - hz
+        t0 = m00 * yx + m01 * yy + m02 * yz
+        t1 = m10 * yx + m11 * yy + m12 * yz
+        t2 = m20 * yx + m21 * yy + m22 * yz
+        e0 = m30 * yx + m31 * yy + m32 * yz
+        e1 = m40 * yx + m41 * yy + m42 * yz
+        e2 = m50 * yx + m51 * yy + m52 * yz
+        # W = M G^T (upper triangle; w_rc for rows r, columns c of the 6x6 matrix).
+        w00 = m00 * g00 + m01 * g01 + m02 * g02
+        w01 = m00 * g10 + m01 * g11 + m02 * g12
+        w02 = m00 * g20 + m01 * g21 + m02 * g22
+        w03 = m00 * g30 + m01 * g31 + m02 * g32
+        w04 = m00 * g40 + m01 * g41 + m02 * g42
+        w05 = m00 * g50 + m01 * g51 + m02 * g52
+        w11 = m10 * g10 + m11 * g11 + m12 * g12
+        w12 = m10 * g20 + m11 * g21 + m12 * g22
+        w13 = m10 * g30 + m11 * g31 + m12 * g32
+        w14 = m10 * g40 + m11 * g41 + m12 * g42
+        w15 = m10 * g50 + m11 * g51 + m12 * g52
+        w22 = m20 * g20 + m21 * g21 + m22 * g22
+        w23 = m20 * g30 + m21 * g31 + m22 * g32
+        w24 = m20 * g40 + m21 * g41 + m22 * g42
+        w25 = m20 * g50 + m21 * g51 + m22 * g52
+        w33 = m30 * g30 + m31 * g31 + m32 * g32
+        w34 = m30 * g40 + m31 * g41 + m32 * g42
+        w35 = m30 * g50 + m31 * g51 + m32 * g52
+        w44 = m40 * g40 + m41 * g41 + m42 * g42
+        w45 = m40 * g50 + m41 * g51 + m42 * g52
+        w55 = m50 * g50 + m51 * g51 + m52 * g52
         if self._tilt_only:
-            # K' = blockdiag(I - u u^T, I - u u^T) K, u the vertical in the IMU frame: the
-            # correction changes neither the heading nor the vertical bias component.
-            n2 = hx * hx + hy * hy + hz * hz
-            ux, uy, uz = hx, hy, hz
-            Pi = self._Pi
-            Pi[...] = (
-                (1.0 - ux * ux / n2, -ux * uy / n2, -ux * uz / n2),
-                (-ux * uy / n2, 1.0 - uy * uy / n2, -uy * uz / n2),
-                (-ux * uz / n2, -uy * uz / n2, 1.0 - uz * uz / n2),
-            )
-            K_blocks = self._K_blocks  # K as (2, 3, 3): attitude rows, bias rows
-            np.matmul(Pi, K_blocks, out=K_blocks)
-        y = self._y
-        y[:] = (z[0] - hx, z[1] - hy, z[2] - hz)
-        dx = np.matmul(K, y, out=self._dx).tolist()
-        # Reset: q <- q * exp(dtheta / 2), b <- b + db.
-        self._q[:] = _quat_normalize(_quat_mul((qw, qx, qy, qz), _quat_exp(dx[0], dx[1], dx[2])))
-        b = self._b
-        b[:] = (b0 + dx[3], b1 + dx[4], b2 + dx[5])
-        if self._tilt_only:
-            # Joseph form, valid for the projected (suboptimal) gain:
-            # P = (I - K H) P (I - K H)^T + K R K^T.
-            ikh = self._IKH
-            np.matmul(K, H, out=ikh)
-            np.subtract(self._eye6, ikh, out=ikh)
-            np.matmul(ikh, P, out=tmp)
-            np.matmul(tmp, ikh.T, out=P)
-            KR = self._K63
-            np.matmul(K, cov, out=KR)
-            np.matmul(KR, K.T, out=tmp)
-            P += tmp
+            # K = Pi M: each 3-block v of the correction becomes v - u (u . v), u = h / |h|,
+            # so that the correction changes neither the heading nor the vertical bias.
+            inv_n2 = 1.0 / (hx * hx + hy * hy + hz * hz)
+            k = (hx * t0 + hy * t1 + hz * t2) * inv_n2
+            t0, t1, t2 = t0 - hx * k, t1 - hy * k, t2 - hz * k
+            k = (hx * e0 + hy * e1 + hz * e2) * inv_n2
+            e0, e1, e2 = e0 - hx * k, e1 - hy * k, e2 - hz * k
+            # u u^T (upper triangle) and the scalars u^T W_ij u of E W E (docstring).
+            uxx, uxy, uxz = hx * hx * inv_n2, hx * hy * inv_n2, hx * hz * inv_n2
+            uyy, uyz, uzz = hy * hy * inv_n2, hy * hz * inv_n2, hz * hz * inv_n2
+            s_tt = uxx * w00 + uyy * w11 + uzz * w22 + 2.0 * (uxy * w01 + uxz * w02 + uyz * w12)
+            s_tb = (uxx * w03 + uyy * w14 + uzz * w25
+                    + uxy * (w04 + w13) + uxz * (w05 + w23) + uyz * (w15 + w24))  # fmt: skip
+            s_bb = uxx * w33 + uyy * w44 + uzz * w55 + 2.0 * (uxy * w34 + uxz * w35 + uyz * w45)
         else:
-            # P = (I - K H) P = P - K (H P), H P = (P H^T)^T.
-            np.matmul(K, PHt.T, out=tmp)
-            np.subtract(P, tmp, out=P)
-        np.add(P, P.T, out=tmp)
-        np.multiply(tmp, 0.5, out=P)
+            uxx = uxy = uxz = uyy = uyz = uzz = s_tt = s_tb = s_bb = 0.0
+        # Reset: q <- q * exp(dtheta / 2), b <- b + db.
+        self._qs = _quat_times_exp((qw, qx, qy, qz), t0, t1, t2)
+        bx, by, bz = self._bs
+        self._bs = (bx + e0, by + e1, bz + e2)
+        # P <- P - W + E W E, by blocks.
+        self._ps = (
+            a00 - w00 + s_tt * uxx, a01 - w01 + s_tt * uxy, a02 - w02 + s_tt * uxz,
+            a11 - w11 + s_tt * uyy, a12 - w12 + s_tt * uyz, a22 - w22 + s_tt * uzz,
+            b00 - w03 + s_tb * uxx, b01 - w04 + s_tb * uxy, b02 - w05 + s_tb * uxz,
+            b10 - w13 + s_tb * uxy, b11 - w14 + s_tb * uyy, b12 - w15 + s_tb * uyz,
+            b20 - w23 + s_tb * uxz, b21 - w24 + s_tb * uyz, b22 - w25 + s_tb * uzz,
+            d00 - w33 + s_bb * uxx, d01 - w34 + s_bb * uxy, d02 - w35 + s_bb * uxz,
+            d11 - w44 + s_bb * uyy, d12 - w45 + s_bb * uyz, d22 - w55 + s_bb * uzz,
+        )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -873,7 +1006,6 @@ class AttitudeEstimator:
     """
 
     __slots__ = (
-        "_cov",
         "_rot_base_in_imu",
         "_sigma2_sq",
         "ekf",
@@ -899,7 +1031,6 @@ class AttitudeEstimator:
         self._sigma2_sq = float(gravity_measurement_std) ** 2
         q_ib = _as_quat("imu_quaternion_in_base", imu_quaternion_in_base)
         self._rot_base_in_imu = np.array(_rot_from_quat(q_ib)).T  # A_b^I = (A_I^b)^T
-        self._cov = np.zeros((3, 3))
         self.invalid_count = 0
         self.samples = 0
 
@@ -952,8 +1083,7 @@ class AttitudeEstimator:
 
     def roll_pitch_yaw(self) -> tuple[float, float, float]:
         """ZYX Euler angles of the IMU in the world (rad); yaw is gyro-integrated."""
-        q = self.ekf.quaternion_view.tolist()
-        return _rpy_from_rot(_rot_from_quat((q[0], q[1], q[2], q[3])))
+        return _rpy_from_rot(_rot_from_quat(self.ekf._qs))
 
     def roll_pitch(self) -> tuple[float, float]:
         """Roll and pitch of the IMU (rad), the observable part of the attitude."""
@@ -981,22 +1111,22 @@ class AttitudeEstimator:
         ekf = self.ekf
         if w is None or f is None:
             self.invalid_count += 1
-            return ekf.quaternion_view
+            return ekf._q_out
         if not stage1.initialized:
             if not stage1.initialize(f):
                 self.invalid_count += 1
-                return ekf.quaternion_view
-            gx, gy, gz = stage1.gravity_view.tolist()
+                return ekf._q_out
+            gx, gy, gz = stage1._gs
             # Roll and pitch from the up direction -g in the IMU frame, yaw = 0.
             ekf.initialize(
                 _quat_from_rpy(math.atan2(-gy, -gz), math.atan2(gx, _sqrt(gy * gy + gz * gz)), 0.0)
             )
-            return ekf.quaternion_view
+            return ekf._q_out
         stage1._step(w, f)
         ekf._predict(w)
-        cov = self._cov
+        # Stage 2's measurement: stage 1's estimate, with covariance P_1 + sigma_2^2 I.
         s2 = self._sigma2_sq
         p00, p01, p02, p11, p12, p22 = stage1._ps
-        cov[...] = ((p00 + s2, p01, p02), (p01, p11 + s2, p12), (p02, p12, p22 + s2))
-        ekf._correct(stage1._gs, cov)
-        return ekf.quaternion_view
+        ekf._correct(stage1._gs, (p00 + s2, p01, p02, p11 + s2, p12, p22 + s2))
+        ekf._publish()
+        return ekf._q_out

@@ -374,17 +374,14 @@ class ComStateEstimator:
     """
 
     __slots__ = (
-        "_acc",
         "_acc_prev",
         "_c",
         "_c_ddot",
         "_c_dot",
         "_inv_dt",
-        "_jerk",
         "_out",
         "_p0",
         "_x_init",
-        "_zmp",
         "filter",
         "initialized",
         "model",
@@ -428,10 +425,7 @@ class ComStateEstimator:
             adaptive=adaptive,
         )
         self._inv_dt = 1.0 / float(dt)
-        self._acc = np.zeros(n)
-        self._acc_prev = np.zeros(n)
-        self._jerk = np.zeros(n)
-        self._zmp = np.zeros(n)
+        self._acc_prev = (0.0, 0.0)  # the last valid CoM acceleration (x, y), for Eq. 21
         self._x_init = np.zeros(3 * n)
         x_view = self.filter.x_view
         self._c = x_view[self.model.position_slice()]
@@ -459,7 +453,7 @@ class ComStateEstimator:
     def reset(self) -> None:
         """Back to the initial filter and to the uninitialized state."""
         self.filter.reset()
-        self._acc_prev.fill(0.0)
+        self._acc_prev = (0.0, 0.0)
         self.initialized = False
 
     @property
@@ -505,14 +499,10 @@ class ComStateEstimator:
                 "com_accel_in_world must have 2 or 3 items and zmp_in_world 2, got "
                 f"shapes {acc_in.shape} and {np.shape(zmp_in_world)}"
             )
-        acc = self._acc
-        acc[...] = acc_in[:2]
-        zmp = self._zmp
-        zmp[...] = zmp_in_world
+        ax, ay = acc_in[:2].tolist()
+        px, py = np.asarray(zmp_in_world, dtype=np.float64).tolist()
         akf = self.filter
         if not self.initialized:
-            ax, ay = acc.tolist()
-            px, py = zmp.tolist()
             if not (_isfinite(ax) and _isfinite(ay) and _isfinite(px) and _isfinite(py)):
                 akf.mark_invalid()
                 return self._out
@@ -522,13 +512,13 @@ class ComStateEstimator:
             x[2] = x[3] = 0.0
             x[4], x[5] = ax, ay
             akf.set_state(x, self._p0)
-            np.copyto(self._acc_prev, acc)
+            self._acc_prev = (ax, ay)
             self.initialized = True
             return self._out
-        jerk = self._jerk
-        np.subtract(acc, self._acc_prev, out=jerk)  # Eq. 21
-        jerk *= self._inv_dt
-        akf.update(jerk, zmp)
+        # Eq. 21: jerk input from the last valid acceleration.
+        inv_dt = self._inv_dt
+        ax_prev, ay_prev = self._acc_prev
+        akf._update_from_floats(((ax - ax_prev) * inv_dt, (ay - ay_prev) * inv_dt, px, py))
         if akf.valid:
-            np.copyto(self._acc_prev, acc)
+            self._acc_prev = (ax, ay)
         return self._out

@@ -120,8 +120,9 @@ def parse_seeds(text: str) -> list[int]:
     return sorted(set(seeds))
 
 
-def apply_mu(settings: Any, mu: float, seed: int) -> Any:
-    """The settings of one run: the grid's mu where the course says, the run's seed."""
+def apply_mu(settings: Any, mu: float, seed: int, mode: str | None = None) -> Any:
+    """The settings of one run: the grid's mu where the course says, the run's seed and (if
+    given) the reactions mode."""
     course: CourseConfig = settings.course
     floor = settings.floor
     if course.vary == "patch":
@@ -140,7 +141,10 @@ def apply_mu(settings: Any, mu: float, seed: int) -> Any:
             floor, generator=dataclasses.replace(gen, mu_range=(mu, hi), seed=seed)
         )
     run = dataclasses.replace(settings.run, seed=seed, progress=False)
-    return dataclasses.replace(settings, floor=floor, run=run)
+    reactions = settings.reactions
+    if mode is not None:
+        reactions = dataclasses.replace(reactions, mode=mode)
+    return dataclasses.replace(settings, floor=floor, run=run, reactions=reactions)
 
 
 def _row(spec: RunSpec, metrics: dict[str, Any] | None, error: str = "") -> dict[str, Any]:
@@ -164,7 +168,8 @@ def _run_one(settings: Any, spec: RunSpec, out: str) -> dict[str, Any]:
     from slipwalk.walk_run import run_walk
 
     try:
-        metrics = run_walk(apply_mu(settings, spec.mu, spec.seed), out, progress=False)
+        run_settings = apply_mu(settings, spec.mu, spec.seed, spec.mode)
+        metrics = run_walk(run_settings, out, progress=False)
         return _row(spec, metrics)
     except KeyboardInterrupt:
         return _row(spec, None, "interrupted")
