@@ -44,22 +44,27 @@ def robot_config(robot: str) -> RobotConfig:
     )
 
 
-def bench_physics_step(robot: str, n_steps: int, seed: int = 0) -> dict[str, Any]:
+def bench_physics_step(
+    robot: str, n_steps: int, seed: int = 0, reuse_buffers: bool = False
+) -> dict[str, Any]:
     """Microseconds per physics step, sensor read and ground truth included.
 
     Args:
         robot: ``"suralp"``, ``"talos"`` (files under ``configs/robots/``) or a TOML path.
         n_steps: Timed steps (after 200 steps of settling).
         seed: Sensor seed.
+        reuse_buffers: :class:`~sim.world.World`'s option (readings overwritten in place).
 
     Returns:
         ``robot``, ``n_joints``, ``n_steps``, ``step_median_us`` and ``step_p99_us`` (the whole
         :meth:`World.step`), ``physics_median_us`` and ``physics_p99_us`` (the ``stepSimulation``
         call inside it), ``rest_median_us`` (the rest: torques in, state read, sensor models,
-        ground truth), ``fallen``.
+        ground truth), ``fallen``, ``reuse_buffers``.
     """
     config = robot_config(robot)
-    with World(config, FloorConfig(), SensorsConfig(), SimConfig(), seed=seed) as world:
+    with World(
+        config, FloorConfig(), SensorsConfig(), SimConfig(), seed=seed, reuse_buffers=reuse_buffers
+    ) as world:
         d = world.description
         q0 = np.array(d.standing_joint_positions)
         kp = np.clip(10.0 * np.array(d.torque_limits), 50.0, 3000.0)
@@ -91,6 +96,7 @@ def bench_physics_step(robot: str, n_steps: int, seed: int = 0) -> dict[str, Any
         "physics_p99_us": float(np.percentile(physics_us, 99)),
         "rest_median_us": float(np.median(step_us - physics_us)),
         "fallen": bool(fallen),
+        "reuse_buffers": reuse_buffers,
     }
     logger.info("bench %s: %s", config.name, result)
     return result

@@ -4,7 +4,9 @@ estimators) and :class:`GroundTruth` (for metrics only).
 Frames and units: "world" is x forward, y left, z up, the floor at z = 0; "foot" is the sole
 frame (origin at the sole centre, x forward, z normal to the sole, up); "IMU" is the IMU
 link's frame. Arrays indexed by foot have the left foot at index 0 and the right at 1.
-Arrays are read-only views: copy before modifying.
+The reading's arrays are read-only views: copy before modifying. What a tick returns stays
+valid after later ticks, unless the world was made with ``reuse_buffers=True`` (then the next
+tick overwrites the arrays in place).
 
 Sign conventions of the sensors (see :mod:`sim.sensors`):
 
@@ -23,12 +25,22 @@ Sign conventions of the sensors (see :mod:`sim.sensors`):
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["FootTruth", "GroundTruth", "SensorReading"]
+__all__ = [
+    "FootTruth",
+    "GroundTruth",
+    "SensorReading",
+    "new_foot_truth",
+    "new_ground_truth",
+    "new_sensor_reading",
+]
 
 Array = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -148,3 +160,41 @@ class GroundTruth:
     trunk_height: float
     trunk_tilt: float
     fallen: bool
+
+
+# ---- Fast constructors, for the 1 kHz loop ----------------------------------------------------
+
+_T = TypeVar("_T")
+
+
+def _fast_init(cls: type[_T]) -> Callable[..., _T]:
+    """A constructor of the frozen, slotted dataclass ``cls``, same arguments, same object.
+
+    The dataclass ``__init__`` of a frozen class sets each field with
+    ``object.__setattr__(self, name, value)``; this one calls the slots' own setters, about
+    twice as fast (1 to 3 us saved per object, four objects per tick).
+    """
+    fields = dataclasses.fields(cls)  # type: ignore[arg-type]
+    for f in fields:
+        if not f.init or f.default is not dataclasses.MISSING:
+            raise TypeError(f"{cls.__name__}.{f.name}: only plain fields are supported")
+    names = [f.name for f in fields]
+    namespace: dict[str, Any] = {"_new": object.__new__, "_cls": cls}
+    namespace.update({f"_set_{n}": cls.__dict__[n].__set__ for n in names})
+    body = "".join(f"    _set_{n}(self, {n})\n" for n in names)
+    code = f"def new({', '.join(names)}):\n    self = _new(_cls)\n{body}    return self\n"
+    exec(code, namespace)  # generated from the field names, as dataclasses does
+    new: Callable[..., _T] = namespace["new"]
+    new.__name__ = new.__qualname__ = f"new_{cls.__name__}"
+    new.__doc__ = f"Same as ``{cls.__name__}(...)``, faster (see :func:`_fast_init`)."
+    return new
+
+
+if TYPE_CHECKING:  # type-checked as the classes themselves
+    new_foot_truth = FootTruth
+    new_ground_truth = GroundTruth
+    new_sensor_reading = SensorReading
+else:
+    new_foot_truth = _fast_init(FootTruth)
+    new_ground_truth = _fast_init(GroundTruth)
+    new_sensor_reading = _fast_init(SensorReading)

@@ -16,10 +16,22 @@ the reset) its reading is
 Between samples the last reading is held. The random numbers come from the one
 ``numpy.random.Generator`` given to the bank, drawn in a fixed amount every tick (whether a
 channel samples or not), so a seed gives the same readings bit for bit.
+
+The returned arrays are read-only and, by default, never written again (a reading stays valid
+after later ticks; a channel that holds its sample returns the same array object as at its
+last sample). With ``reuse_buffers=True`` every tick returns the same arrays, overwritten in
+place by the next measurement: cheaper, but a reading must be used or copied before the next
+tick. For the 1 kHz loop, the true values can be written straight into
+:attr:`SensorBank.buffer` (or with :meth:`SensorBank.pack`) before
+:meth:`SensorBank.measure_buffer`, and :meth:`SensorBank.due` tells which channels sample at
+a step (the values of the others are not used).
 """
 
 from __future__ import annotations
 
+import math
+import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +55,8 @@ class ChannelSpec:
         dim: Axes per row.
         axes: Number of axes the config's per-axis tuples refer to (3 for a sole point, whose
             row holds l points x 3 axes); default ``dim``.
+        shape: Shape of the returned reading (``groups * dim`` numbers, C order); default
+            ``(groups, dim)``.
     """
 
     name: str
@@ -50,6 +64,7 @@ class ChannelSpec:
     groups: int
     dim: int
     axes: int = 0
+    shape: tuple[int, ...] = ()
 
 
 def _per_axis(values: tuple[float, ...], dim: int, axes: int) -> Array:
@@ -61,6 +76,10 @@ def _per_axis(values: tuple[float, ...], dim: int, axes: int) -> Array:
     return np.tile(v, dim // axes)
 
 
+#: Longest cycle of the channels' sample pattern that is tabulated (else computed per step).
+_MAX_CYCLE = 4096
+
+
 class SensorBank:
     """Every channel's measurement model (see the module docstring).
 
@@ -68,16 +87,24 @@ class SensorBank:
         channels: The channels, in the order of the values given to :meth:`measure`.
         dt_physics: Physics step (s).
         rng: Generator of the noise and faults (owned by the bank from now on).
+        reuse_buffers: Return the same (read-only) arrays every tick, overwritten by the next
+            measurement, instead of new ones (see the module docstring).
 
     Attributes:
         specs: The channels.
         periods: Physics steps between two samples, per channel.
+        reuse_buffers: The option above.
     """
 
     def __init__(
-        self, channels: list[ChannelSpec], dt_physics: float, rng: np.random.Generator
+        self,
+        channels: list[ChannelSpec],
+        dt_physics: float,
+        rng: np.random.Generator,
+        reuse_buffers: bool = False,
     ) -> None:
         self.specs = tuple(channels)
+        self.reuse_buffers = reuse_buffers
         self._rng = rng
         bias: list[Array] = []
         std: list[Array] = []
@@ -87,7 +114,7 @@ class SensorBank:
         drop_p: list[float] = []
         group_sizes: list[int] = []
         slices: list[slice] = []
-        shapes: list[tuple[int, int]] = []
+        shapes: list[tuple[int, ...]] = []
         start = 0
         for ch in channels:
             axes = ch.axes or ch.dim
@@ -104,12 +131,21 @@ class SensorBank:
             drop_p += [f.dropout_probability] * ch.groups
             group_sizes += [ch.dim] * ch.groups
             slices.append(slice(start, start + size))
-            shapes.append((ch.groups, ch.dim))
+            shape = ch.shape or (ch.groups, ch.dim)
+            if math.prod(shape) != size:
+                raise ValueError(f"{ch.name}: shape {shape} does not hold {size} values")
+            shapes.append(shape)
             start += size
         self._size = start
         self._slices = tuple(slices)
         self._shapes = tuple(shapes)
+        # A 1-D reading is the slice itself; others are reshaped.
+        self._reshape = tuple(len(shape) > 1 for shape in shapes)
         self.periods = tuple(max(1, round(1.0 / (ch.config.rate * dt_physics))) for ch in channels)
+        # Which channels sample at step k depends on k modulo the periods' lcm: tabulated.
+        cycle = math.lcm(*self.periods) if self.periods else 1
+        self._cycle = cycle if cycle <= _MAX_CYCLE else 0
+        self._due_table = tuple(self._due_at(k) for k in range(self._cycle))
         self._bias = np.concatenate(bias)
         self._has_bias = bool(np.any(self._bias != 0.0))
         std_all = np.concatenate(std)
@@ -131,18 +167,69 @@ class SensorBank:
                 stuck.append((k, f.stuck_start, f.stuck_start + f.stuck_duration))
         self._stuck = tuple(stuck)
         self._buffer = np.empty(self._size)
+        self._buffer_view = self._buffer.data  # a writable memoryview of the buffer
+        self._noise = np.empty(self._size)
+        self._packer = struct.Struct(f"{self._size}d")
+        # reuse_buffers: the readings are read-only views of one array the bank writes into.
+        self._out: Array | None = None
+        if reuse_buffers:
+            self._out = np.full(self._size, np.nan)
+            self._out_views = self._make_views(self._out)
+            for v in self._out_views:
+                v.flags.writeable = False
         self.reset()
+
+    @property
+    def size(self) -> int:
+        """Number of values of all channels together."""
+        return self._size
+
+    @property
+    def slices(self) -> tuple[slice, ...]:
+        """Where each channel's values sit in :attr:`buffer`."""
+        return self._slices
+
+    @property
+    def buffer(self) -> Array:
+        """The bank's input: the true values of every channel, flat, channels in order.
+
+        :meth:`measure` fills it; write into it and call :meth:`measure_buffer` to skip the
+        copy. It is overwritten by the next measurement (the readings never alias it).
+        """
+        return self._buffer
+
+    def pack(self, values: Sequence[float]) -> None:
+        """Write :attr:`size` floats (every channel, flat, in order) into :attr:`buffer`."""
+        self._packer.pack_into(self._buffer_view, 0, *values)
+
+    def _due_at(self, step: int) -> tuple[tuple[bool, ...], bool, tuple[slice, ...]]:
+        """Which channels sample, whether any does, and the slices of those that hold."""
+        due = tuple(step % p == 0 for p in self.periods)
+        hold = tuple(s for s, d in zip(self._slices, due, strict=True) if not d)
+        return due, any(due), hold
+
+    def due(self, step: int) -> tuple[bool, ...]:
+        """Which channels take a new sample at physics step ``step`` (the others hold)."""
+        return (self._due_table[step % self._cycle] if self._cycle else self._due_at(step))[0]
 
     def reset(self) -> None:
         """Forget the held and stuck readings (the random stream goes on)."""
-        self._held = np.full(self._size, np.nan)
-        self._held.flags.writeable = False
-        self._views = self._make_views(self._held)
+        if self._out is not None:
+            self._out[:] = np.nan
+            self._views = self._out_views
+        else:
+            held = np.full(self._size, np.nan)
+            held.flags.writeable = False
+            self._views = self._make_views(held)
         self._last_clean: dict[int, Array] = {}
         self._stuck_values: dict[int, Array] = {}
 
     def _make_views(self, held: Array) -> list[Array]:
-        return [held[s].reshape(shape) for s, shape in zip(self._slices, self._shapes, strict=True)]
+        return [self._view(held, k) for k in range(len(self._slices))]
+
+    def _view(self, held: Array, k: int) -> Array:
+        v = held[self._slices[k]]
+        return v.reshape(self._shapes[k]) if self._reshape[k] else v
 
     def measure(self, step: int, time: float, values: list[Array]) -> list[Array]:
         """The readings at physics step ``step`` (time ``time``, s) of the true ``values``.
@@ -153,48 +240,71 @@ class SensorBank:
             values: One array per channel, of ``groups * dim`` numbers each (any shape).
 
         Returns:
-            One read-only (groups, dim) array per channel; a channel not due holds its last.
+            One read-only array per channel (shape ``ChannelSpec.shape``, default
+            ``(groups, dim)``); a channel not due returns its last sample.
         """
-        rng = self._rng
         x = self._buffer
         for s, v in zip(self._slices, values, strict=True):
             x[s] = v.ravel()
+        return self.measure_buffer(step, time)
+
+    def measure_buffer(self, step: int, time: float) -> list[Array]:
+        """:meth:`measure` of the true values already written into :attr:`buffer`."""
+        rng = self._rng
+        x = self._buffer
+        due, any_due, hold = (
+            self._due_table[step % self._cycle] if self._cycle else self._due_at(step)
+        )
+        # y: this tick's sample. By default a new array (it becomes the readings' data); with
+        # reuse_buffers the readings' own array, the channels that hold set aside meanwhile.
+        out = self._out if any_due else None
+        kept = [(s, out[s].copy()) for s in hold] if out is not None else ()
         if self._has_bias:
             x += self._bias
         if self._std is not None:
-            x += self._std * rng.standard_normal(self._size)
+            noise = rng.standard_normal(out=self._noise)
+            noise *= self._std
+            y = x + noise if out is None else np.add(x, noise, out=out)
+        elif out is None:
+            y = x.copy()
+        else:
+            y = out
+            y[:] = x
         if self._has_spikes:
             hit = rng.random(self._size) < self._spike_p
             sign = rng.random(self._size) < 0.5
-            x += np.where(sign, -self._spike_mag, self._spike_mag) * hit
+            y += np.where(sign, -self._spike_mag, self._spike_mag) * hit
         if self._saturates:
-            np.minimum(x, self._sat, out=x)
-            np.maximum(x, self._neg_sat, out=x)
-        due = [step % p == 0 for p in self.periods]
+            np.minimum(y, self._sat, out=y)
+            np.maximum(y, self._neg_sat, out=y)
         for k, t0, t1 in self._stuck:
             if not due[k]:
                 continue
             s = self._slices[k]
             if t0 <= time < t1:
                 if k not in self._stuck_values:
-                    self._stuck_values[k] = self._last_clean.get(k, x[s].copy())
-                x[s] = self._stuck_values[k]
+                    self._stuck_values[k] = self._last_clean.get(k, y[s].copy())
+                y[s] = self._stuck_values[k]
             else:
-                self._last_clean[k] = x[s].copy()
+                self._last_clean[k] = y[s].copy()
         if self._has_dropout:
             lost = rng.random(self._drop_p.size) < self._drop_p
             if lost.any():
-                x[np.repeat(lost, self._group_sizes)] = np.nan
-        if not any(due):
+                y[np.repeat(lost, self._group_sizes)] = np.nan
+        if not any_due:
             return self._views
-        if all(due):
-            held = x.copy()
-        else:
-            held = self._held.copy()
-            for s, d in zip(self._slices, due, strict=True):
-                if d:
-                    held[s] = x[s]
-        held.flags.writeable = False
-        self._held = held
-        self._views = self._make_views(held)
-        return self._views
+        if out is not None:
+            for s, v in kept:
+                out[s] = v
+            return self._views
+        # Read-only from now on; channels that hold keep their last array (read-only, never
+        # written either), so readings stay valid after later steps.
+        y.flags.writeable = False
+        views = list(self._views)
+        slices, shapes, reshape = self._slices, self._shapes, self._reshape
+        for k, d in enumerate(due):
+            if d:
+                v = y[slices[k]]
+                views[k] = v.reshape(shapes[k]) if reshape[k] else v
+        self._views = views
+        return views

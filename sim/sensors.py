@@ -36,11 +36,13 @@ Physical models and sign conventions:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import numpy.typing as npt
 
 from sim.config import CHANNEL_DIMS, SensorsConfig
-from sim.readings import SensorReading
+from sim.readings import SensorReading, new_sensor_reading
 from sim.sensor_bank import ChannelSpec, SensorBank
 
 __all__ = [
@@ -142,6 +144,8 @@ class SensorSuite:
         sole_size: (length, width) of the sole (m), which scales ``config.sole_points``.
         dt_physics: Physics step (s).
         rng: Generator of every channel's noise and faults (owned by the suite from now on).
+        reuse_buffers: Return the same read-only arrays every tick, overwritten by the next
+            reading (see :class:`~sim.sensor_bank.SensorBank`); default new arrays.
 
     Attributes:
         config: The section.
@@ -157,26 +161,36 @@ class SensorSuite:
         sole_size: tuple[float, float],
         dt_physics: float,
         rng: np.random.Generator,
+        reuse_buffers: bool = False,
     ) -> None:
         self.config = config
         half = np.array([0.5 * sole_size[0], 0.5 * sole_size[1]])
         self.sole_points_in_foot: Array = np.asarray(config.sole_points, dtype=float) * half
         n_points = self.sole_points_in_foot.shape[0]
-        shapes = {
-            "ankle_ft": (2, 6),
-            "foot_accelerometer": (2, 3),
-            "imu_accelerometer": (1, 3),
-            "imu_gyro": (1, 3),
-            "joint_position": (1, n_joints),
-            "joint_velocity": (1, n_joints),
-            "sole_force": (2, 3 * n_points),
+        # (groups, dim) in the bank, and the shape of the reading's array.
+        shapes: dict[str, tuple[int, int, tuple[int, ...]]] = {
+            "ankle_ft": (2, 6, (2, 6)),
+            "foot_accelerometer": (2, 3, (2, 3)),
+            "imu_accelerometer": (1, 3, (3,)),
+            "imu_gyro": (1, 3, (3,)),
+            "joint_position": (1, n_joints, (n_joints,)),
+            "joint_velocity": (1, n_joints, (n_joints,)),
+            "sole_force": (2, 3 * n_points, (2, n_points, 3)),
         }
         specs = [
-            ChannelSpec(name, config.channel(name), *shapes[name], axes=axes if axes > 1 else 0)
+            ChannelSpec(
+                name,
+                config.channel(name),
+                shapes[name][0],
+                shapes[name][1],
+                axes=axes if axes > 1 else 0,
+                shape=shapes[name][2],
+            )
             for name, axes in CHANNEL_DIMS.items()
         ]
-        self.bank = SensorBank(specs, dt_physics, rng)
+        self.bank = SensorBank(specs, dt_physics, rng, reuse_buffers)
         self._n_points = n_points
+        self._sole_channel = list(CHANNEL_DIMS).index("sole_force")
         rect = _corner_rectangle(self.sole_points_in_foot)
         self._rect = rect
         if rect is not None:
@@ -244,15 +258,36 @@ class SensorSuite:
             sw0 += uv * fx
             sw1 += uv * fy
             sw2 += uv * fz
+        return self.sole_forces_from_sums((s0, s1, s2, su0, su1, su2, sv0, sv1, sv2, sw0, sw1, sw2))
+
+    @property
+    def sole_rectangle(self) -> tuple[float, float, float, float] | None:
+        """(x0, x1, y0, y1) of the sensor points when they are a rectangle's four corners
+        (the bilinear rule), else None (nearest point)."""
+        return self._rect
+
+    def sole_forces_from_sums(self, sums: Sequence[float]) -> list[float]:
+        """The flattened (4 x 3) corner forces from the bilinear sums over the contacts.
+
+        Only with :attr:`sole_rectangle`. With u = (x - x0) / (x1 - x0) and
+        v = (y - y0) / (y1 - y0), each clipped to [0, 1], ``sums`` are the sums over the
+        contact points of f (3), u f (3), v f (3) and u v f (3), forces in the foot frame.
+        """
+        s0, s1, s2, su0, su1, su2, sv0, sv1, sv2, sw0, sw1, sw2 = sums
         corners = (
             (s0 - su0 - sv0 + sw0, s1 - su1 - sv1 + sw1, s2 - su2 - sv2 + sw2),  # (x0, y0)
             (sv0 - sw0, sv1 - sw1, sv2 - sw2),  # (x0, y1)
             (su0 - sw0, su1 - sw1, su2 - sw2),  # (x1, y0)
             (sw0, sw1, sw2),  # (x1, y1)
         )
+        out = [0.0] * (3 * self._n_points)
         for k, c in enumerate(self._corner_of_point):
             out[3 * k], out[3 * k + 1], out[3 * k + 2] = corners[c]
         return out
+
+    def sole_forces_due(self, step: int) -> bool:
+        """The sole-force channel takes a new sample at physics step ``step``."""
+        return self.bank.due(step)[self._sole_channel]
 
     def read(
         self,
@@ -274,10 +309,10 @@ class SensorSuite:
             step: Physics step since the reset (0 at the reset).
             time: Simulation time (s).
         """
-        ft, facc, acc, gyro, q, dq, sole = self.bank.measure(
-            step,
-            time,
-            [
+        x = self.bank.buffer
+        for s, v in zip(
+            self.bank.slices,
+            (
                 ankle_wrench,
                 foot_specific_force,
                 imu_specific_force,
@@ -285,17 +320,49 @@ class SensorSuite:
                 joint_positions,
                 joint_velocities,
                 sole_forces,
-            ],
-        )
-        return SensorReading(
+            ),
+            strict=True,
+        ):
+            x[s] = v.ravel()
+        return self._reading(step, time, joint_torques, torques_clipped)
+
+    def read_values(
+        self,
+        step: int,
+        time: float,
+        values: Sequence[float],
+        joint_torques: Array,
+        torques_clipped: npt.NDArray[np.bool_],
+    ) -> SensorReading:
+        """:meth:`read` from one flat sequence of floats (the 1 kHz path).
+
+        Args:
+            values: Every true value, flat, in the order of :data:`sim.config.CHANNEL_DIMS`:
+                ankle wrenches (2 x 6), foot specific forces (2 x 3), IMU specific force (3),
+                IMU angular velocity (3), joint positions (n), joint velocities (n), sole
+                forces (2 x l x 3). The sole forces are not used (any numbers will do) at a
+                step where :meth:`sole_forces_due` is false.
+        """
+        self.bank.pack(values)
+        return self._reading(step, time, joint_torques, torques_clipped)
+
+    def _reading(
+        self,
+        step: int,
+        time: float,
+        joint_torques: Array,
+        torques_clipped: npt.NDArray[np.bool_],
+    ) -> SensorReading:
+        ft, facc, acc, gyro, q, dq, sole = self.bank.measure_buffer(step, time)
+        return new_sensor_reading(
             time=time,
-            joint_positions=q[0],
-            joint_velocities=dq[0],
-            imu_specific_force_in_imu=acc[0],
-            imu_angular_velocity_in_imu=gyro[0],
+            joint_positions=q,
+            joint_velocities=dq,
+            imu_specific_force_in_imu=acc,
+            imu_angular_velocity_in_imu=gyro,
             ankle_wrench_in_foot=ft,
             foot_specific_force_in_foot=facc,
-            sole_forces_in_foot=sole.reshape(2, self._n_points, 3),
+            sole_forces_in_foot=sole,
             joint_torques_applied=joint_torques,
             joint_torques_clipped=torques_clipped,
         )

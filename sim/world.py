@@ -32,10 +32,12 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import struct
 import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from time import perf_counter
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -46,7 +48,7 @@ from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 from sim.errors import SimulationError, TorqueInputError, UnknownLinkError, WorldClosedError
 from sim.floor import Floor, build_floor, set_lateral_friction
 from sim.friction_emulation import StaticFrictionEmulation
-from sim.readings import FootTruth, GroundTruth, SensorReading
+from sim.readings import GroundTruth, SensorReading, new_foot_truth, new_ground_truth
 from sim.robot import RobotDescription, describe_robot
 from sim.sensors import SensorSuite
 
@@ -78,6 +80,10 @@ class World:
         sim: ``[sim]``.
         seed: Seed of the sensors' noise and faults.
         urdf_dir: Folder for the generated URDF (default: ``$TMPDIR/slipwalk-urdf``).
+        reuse_buffers: Return the same arrays in every reading and ground truth, overwritten
+            in place by the next :meth:`step` (or :meth:`reset`), instead of new ones: about
+            20 us less per tick, but a reading or truth must be used or copied before the
+            next step. Default False: what a step returns stays valid.
 
     Attributes:
         description: The robot (:class:`~sim.robot.RobotDescription`).
@@ -87,6 +93,7 @@ class World:
         emulation: The static-friction emulation.
         sensors: The sensor suite.
         sim_config: ``[sim]``.
+        reuse_buffers: The option above.
         last_physics_seconds: Wall time of the last ``stepSimulation`` call (s), for profiling.
     """
 
@@ -98,9 +105,11 @@ class World:
         sim: SimConfig,
         seed: int = 0,
         urdf_dir: str | Path | None = None,
+        reuse_buffers: bool = False,
     ) -> None:
         self.description: RobotDescription = describe_robot(robot, urdf_dir)
         self.sim_config = sim
+        self.reuse_buffers = reuse_buffers
         self._dt = sim.dt_physics
         self._g = sim.gravity
         self.client: int = pb.connect(pb.GUI if sim.gui else pb.DIRECT)
@@ -129,8 +138,27 @@ class World:
         self._index_robot()
         self._configure_robot()
         self.sensors = SensorSuite(
-            sensors, d.n_joints, d.sole_size, sim.dt_physics, np.random.default_rng(seed)
+            sensors,
+            d.n_joints,
+            d.sole_size,
+            sim.dt_physics,
+            np.random.default_rng(seed),
+            reuse_buffers,
         )
+        self._zero_sole = [0.0] * (3 * self.sensors.sole_points_in_foot.shape[0])
+        # The ground truth's arrays are slices of one flat array, new every tick (with
+        # reuse_buffers, always the same one): per foot force, moment, CoP, sole position and
+        # velocity (2 x 5 x 3); base position (3), orientation (4), linear and angular
+        # velocity (3 + 3); CoM position and velocity (3 + 3); joint positions, velocities.
+        n = d.n_joints
+        sizes = [3] * 10 + [3, 4, 3, 3, 3, 3, n, n]
+        ends = np.cumsum(sizes).tolist()
+        self._truth_slices = tuple(slice(e - k, e) for e, k in zip(ends, sizes, strict=True))
+        self._truth_packer = struct.Struct(f"{ends[-1]}d")
+        self._truth_buffer: tuple[memoryview, list[Array]] | None = None
+        if reuse_buffers:
+            tb = np.empty(ends[-1])
+            self._truth_buffer = (tb.data, [tb[s] for s in self._truth_slices])
         self._pending_forces: list[tuple[int, list[float], list[float]]] = []
         self.last_physics_seconds = 0.0
         self.reset()
@@ -366,15 +394,19 @@ class World:
         tau = np.array(joint_torques, dtype=float)  # a copy: it is frozen into the reading
         if tau.shape != (self._n,):
             raise TorqueInputError(self._n, tau.shape)
-        if not np.all(np.isfinite(tau)):
+        forces = tau.tolist()
+        # A NaN or an infinity makes the sum NaN or infinite: a finite sum clears them all
+        # (a non-finite one may also be an overflow, hence the exact check).
+        if not math.isfinite(sum(forces)) and not np.isfinite(tau).all():
             raise TorqueInputError(self._n, tau.shape, "a torque is NaN or infinite")
         lim = self._torque_limits
         clipped = np.abs(tau) > lim
-        if clipped.any():
+        if any(clipped.tolist()):
             tau = np.clip(tau, -lim, lim)
+            forces = tau.tolist()
         cid, body = self.client, self.body
         pb.setJointMotorControlArray(
-            body, self._act, pb.TORQUE_CONTROL, forces=tau.tolist(), physicsClientId=cid
+            body, self._act, pb.TORQUE_CONTROL, forces=forces, physicsClientId=cid
         )
         if self.emulation.enabled:
             for i in (0, 1):
@@ -421,7 +453,11 @@ class World:
     ) -> tuple[SensorReading, GroundTruth]:
         """Read the engine's state once and build the reading and the ground truth.
 
-        Small vectors are handled as tuples (:mod:`sim.vec3`): this runs every tick.
+        This runs every tick, so it is written for CPython's speed: five PyBullet queries,
+        small vectors as float locals and tuples (the formulas of :mod:`sim.vec3`, written out
+        in the same order of operations, so the results are the same to the bit), each
+        foot's contact points summed in one pass (ground truth and sole sensors together),
+        and the sensor values handed to the sensor bank as one flat list.
         """
         cid, body, dt, g = self.client, self.body, self._dt, self._g
         js = pb.getJointStates(body, self._joint_query, physicsClientId=cid)
@@ -436,21 +472,45 @@ class World:
         base_v, base_w = pb.getBaseVelocity(body, physicsClientId=cid)
         contacts = pb.getContactPoints(physicsClientId=cid)
         n = self._n
-        q = np.array([s[0] for s in js[:n]])
-        dq = np.array([s[1] for s in js[:n]])
+        q_list = [s[0] for s in js[:n]]
+        dq_list = [s[1] for s in js[:n]]
 
-        # Base (the root link's URDF frame; PyBullet's base pose is its inertial frame).
-        r_base_com = pb.getMatrixFromQuaternion(base_orn)
-        r_root = v3.mat_mul(r_base_com, self._base_local_rot_t)
-        p_root = v3.sub(base_pos, v3.m_v(r_root, self._base_local_pos_t))
-        v_root = v3.add(base_v, v3.cross(base_w, v3.sub(p_root, base_pos)))
-        # Centre of mass.
+        # Base (the root link's URDF frame; PyBullet's base pose is its inertial frame):
+        # R_root = R_com R_local^T, p_root = p_com - R_root p_local, v_root = v + w x r.
+        a = pb.getMatrixFromQuaternion(base_orn)
+        b = self._base_local_rot_t
+        r_root = (
+            a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+            a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+            a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+            a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+            a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+        )
+        r, (lx, ly, lz) = r_root, self._base_local_pos_t
+        bx, by, bz = base_pos
+        p_root = (
+            bx - (r[0] * lx + r[1] * ly + r[2] * lz),
+            by - (r[3] * lx + r[4] * ly + r[5] * lz),
+            bz - (r[6] * lx + r[7] * ly + r[8] * lz),
+        )
+        wx, wy, wz = base_w
+        dx, dy, dz = p_root[0] - bx, p_root[1] - by, p_root[2] - bz
+        v_root = (
+            base_v[0] + (wy * dz - wz * dy),
+            base_v[1] + (wz * dx - wx * dz),
+            base_v[2] + (wx * dy - wy * dx),
+        )
+        # Centre of mass: the masses times the links' CoM positions and velocities, summed in
+        # link order.
         mb = self._mass_base
-        cx, cy, cz = mb * base_pos[0], mb * base_pos[1], mb * base_pos[2]
+        cx, cy, cz = mb * bx, mb * by, mb * bz
         vx, vy, vz = mb * base_v[0], mb * base_v[1], mb * base_v[2]
         for k, m in self._massive:
-            st = ls[k]
-            p, v = st[0], st[6]
+            p, _, _, _, _, _, v, _ = ls[k]
             cx += m * p[0]
             cy += m * p[1]
             cz += m * p[2]
@@ -466,161 +526,257 @@ class World:
         else:
             p_trunk, r_trunk = p_root, r_root
         if self._q_imu >= 0:
-            st = ls[self._q_imu]
-            r_imu = pb.getMatrixFromQuaternion(st[5])
-            w_imu = st[7]
-            v_imu = v3.add(st[6], v3.cross(w_imu, v3.sub(st[4], st[0])))
+            p_c, _, _, _, p_i, orn_i, v_c, w_imu = ls[self._q_imu]
+            r = pb.getMatrixFromQuaternion(orn_i)
+            wx, wy, wz = w_imu
+            dx, dy, dz = p_i[0] - p_c[0], p_i[1] - p_c[1], p_i[2] - p_c[2]
+            v_imu = (
+                v_c[0] + (wy * dz - wz * dy),
+                v_c[1] + (wz * dx - wx * dz),
+                v_c[2] + (wx * dy - wy * dx),
+            )
         else:
-            r_imu, w_imu, v_imu = r_root, base_w, v_root
+            r, w_imu, v_imu = r_root, base_w, v_root
         pv = self._prev_imu_velocity
-        acc_imu = ((v_imu[0] - pv[0]) / dt, (v_imu[1] - pv[1]) / dt, (v_imu[2] - pv[2]) / dt + g)
+        ax, ay, az = (v_imu[0] - pv[0]) / dt, (v_imu[1] - pv[1]) / dt, (v_imu[2] - pv[2]) / dt + g
         self._prev_imu_velocity = v_imu
-        imu_f = v3.mt_v(r_imu, acc_imu)
-        imu_w = v3.mt_v(r_imu, w_imu)
+        wx, wy, wz = w_imu
+        imu = (  # R^T a and R^T w
+            r[0] * ax + r[3] * ay + r[6] * az,
+            r[1] * ax + r[4] * ay + r[7] * az,
+            r[2] * ax + r[5] * ay + r[8] * az,
+            r[0] * wx + r[3] * wy + r[6] * wz,
+            r[1] * wx + r[4] * wy + r[7] * wz,
+            r[2] * wx + r[5] * wy + r[8] * wz,
+        )
 
-        # Feet: ankle F/T (foot on leg, sole frame, about the ankle), sole velocity, accel.
-        wrench: list[tuple[float, ...]] = []
-        foot_acc: list[v3.Vec3] = []
-        soles: list[tuple[v3.Vec3, v3.Mat3, v3.Vec3]] = []
-        for i in (0, 1):
-            fs = ls[self._q_foot[i]]
-            ss = ls[self._q_sole[i]]
-            p_com, p_ankle, v_com, w_foot = fs[0], fs[4], fs[6], fs[7]
-            r_in = pb.getMatrixFromQuaternion(fs[1])
-            p_sole = ss[4]
-            r_sole = pb.getMatrixFromQuaternion(ss[5])
-            react = js[self._ankle_pos[i]][2]
-            f_w = v3.m_v(r_in, (-react[0], -react[1], -react[2]))
-            m_w = v3.m_v(r_in, (-react[3], -react[4], -react[5]))
-            m_w = v3.add(m_w, v3.cross(v3.sub(p_com, p_ankle), f_w))
-            wrench.append((*v3.mt_v(r_sole, f_w), *v3.mt_v(r_sole, m_w)))
-            v_sole = v3.add(v_com, v3.cross(w_foot, v3.sub(p_sole, p_com)))
-            pv = self._prev_sole_velocity[i]
-            acc = ((v_sole[0] - pv[0]) / dt, (v_sole[1] - pv[1]) / dt, (v_sole[2] - pv[2]) / dt + g)
-            self._prev_sole_velocity[i] = v_sole
-            foot_acc.append(v3.mt_v(r_sole, acc))
-            soles.append((p_sole, r_sole, v_sole))
-
-        # Contacts, split by foot (engine order: the force on body A is N n + f1 d1 + f2 d2).
-        acc_f = [[0.0] * 9, [0.0] * 9]  # F (3), M about the sole (3), N, N mu, count
-        acc_p = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # sum of N p
-        sole_pts: list[list[tuple[float, float, float, float, float]]] = [[], []]
-        other_contact = False
-        mu_by_body = self.floor.mu_by_body
+        # Contact points, split by foot (engine order is kept within a foot).
         foot_set = self._foot_set
+        foot_contacts: tuple[list[Any], list[Any]] = ([], [])  # PyBullet contact tuples
+        other_contact = False
         for cp in contacts:
             if cp[1] == body:
-                link, pos, sign, other = cp[3], cp[5], 1.0, cp[2]
+                foot = foot_set.get(cp[3])
             elif cp[2] == body:
-                link, pos, sign, other = cp[4], cp[6], -1.0, cp[1]
+                foot = foot_set.get(cp[4])
             else:
                 continue
-            fn = cp[9]
-            foot = foot_set.get(link)
             if foot is None:
-                if fn > 0.0:
+                if cp[9] > 0.0:
                     other_contact = True
                 continue
-            nrm, l1, d1, l2, d2 = cp[7], cp[10], cp[11], cp[12], cp[13]
-            f = (
-                sign * (fn * nrm[0] + l1 * d1[0] + l2 * d2[0]),
-                sign * (fn * nrm[1] + l1 * d1[1] + l2 * d2[1]),
-                sign * (fn * nrm[2] + l1 * d1[2] + l2 * d2[2]),
+            foot_contacts[foot].append(cp)
+
+        # Per foot: ankle F/T (foot on leg, sole frame, about the ankle), sole velocity and
+        # accelerometer, then one pass over its contact points for the ground truth and the
+        # sole sensors.
+        sensors = self.sensors
+        rect = sensors.sole_rectangle
+        sole_due = sensors.sole_forces_due(self._step)
+        x0, x1, y0, y1 = rect if rect is not None else (0.0, 1.0, 0.0, 1.0)
+        len_x, len_y = x1 - x0, y1 - y0
+        mu_by_body = self.floor.mu_by_body
+        emulation = self.emulation
+        nan = math.nan
+        wrench: list[float] = []
+        foot_acc: list[float] = []
+        sole_forces: list[float] = []
+        truth_values: list[float] = []  # the ground truth's arrays, flat
+        foot_scalars: list[tuple[float, int, float, float, float]] = []
+        for i in (0, 1):
+            p_com, orn_in, _, _, p_ankle, _, v_com, w_foot = ls[self._q_foot[i]]
+            p_sole, orn_sole = ls[self._q_sole[i]][4:6]
+            ri = pb.getMatrixFromQuaternion(orn_in)
+            r = pb.getMatrixFromQuaternion(orn_sole)
+            re = js[self._ankle_pos[i]][2]
+            # PyBullet's reaction is the leg's wrench on the foot, in the principal-inertia
+            # frame, about the foot's CoM: f = R_in (-F), m = R_in (-M) + (p_com - p_ankle) x f.
+            f0, f1, f2, m0, m1, m2 = -re[0], -re[1], -re[2], -re[3], -re[4], -re[5]
+            fx = ri[0] * f0 + ri[1] * f1 + ri[2] * f2
+            fy = ri[3] * f0 + ri[4] * f1 + ri[5] * f2
+            fz = ri[6] * f0 + ri[7] * f1 + ri[8] * f2
+            dx, dy, dz = p_com[0] - p_ankle[0], p_com[1] - p_ankle[1], p_com[2] - p_ankle[2]
+            mx = (ri[0] * m0 + ri[1] * m1 + ri[2] * m2) + (dy * fz - dz * fy)
+            my = (ri[3] * m0 + ri[4] * m1 + ri[5] * m2) + (dz * fx - dx * fz)
+            mz = (ri[6] * m0 + ri[7] * m1 + ri[8] * m2) + (dx * fy - dy * fx)
+            wrench += (
+                r[0] * fx + r[3] * fy + r[6] * fz,
+                r[1] * fx + r[4] * fy + r[7] * fz,
+                r[2] * fx + r[5] * fy + r[8] * fz,
+                r[0] * mx + r[3] * my + r[6] * mz,
+                r[1] * mx + r[4] * my + r[7] * mz,
+                r[2] * mx + r[5] * my + r[8] * mz,
             )
-            p_sole, r, _ = soles[foot]
-            rx, ry, rz = pos[0] - p_sole[0], pos[1] - p_sole[1], pos[2] - p_sole[2]
-            a = acc_f[foot]
-            a[0] += f[0]
-            a[1] += f[1]
-            a[2] += f[2]
-            a[3] += ry * f[2] - rz * f[1]  # moment (p - p_sole) x f
-            a[4] += rz * f[0] - rx * f[2]
-            a[5] += rx * f[1] - ry * f[0]
-            a[6] += fn
-            a[7] += fn * mu_by_body.get(other, math.nan)
-            a[8] += 1.0
-            ap = acc_p[foot]
-            ap[0] += fn * pos[0]
-            ap[1] += fn * pos[1]
-            ap[2] += fn * pos[2]
-            # Position (x, y) and force in the sole frame: R^T (.) with r row-major.
-            sole_pts[foot].append(
-                (
-                    r[0] * rx + r[3] * ry + r[6] * rz,
-                    r[1] * rx + r[4] * ry + r[7] * rz,
-                    r[0] * f[0] + r[3] * f[1] + r[6] * f[2],
-                    r[1] * f[0] + r[4] * f[1] + r[7] * f[2],
-                    r[2] * f[0] + r[5] * f[1] + r[8] * f[2],
-                )
+            # Sole centre: v + w x (p_sole - p_com); its acceleration over the step.
+            wx, wy, wz = w_foot
+            dx, dy, dz = p_sole[0] - p_com[0], p_sole[1] - p_com[1], p_sole[2] - p_com[2]
+            v_sole = (
+                v_com[0] + (wy * dz - wz * dy),
+                v_com[1] + (wz * dx - wx * dz),
+                v_com[2] + (wx * dy - wy * dx),
+            )
+            pv = self._prev_sole_velocity[i]
+            ax = (v_sole[0] - pv[0]) / dt
+            ay = (v_sole[1] - pv[1]) / dt
+            az = (v_sole[2] - pv[2]) / dt + g
+            self._prev_sole_velocity[i] = v_sole
+            foot_acc += (
+                r[0] * ax + r[3] * ay + r[6] * az,
+                r[1] * ax + r[4] * ay + r[7] * az,
+                r[2] * ax + r[5] * ay + r[8] * az,
             )
 
-        # Per-foot ground truth and sole-point forces.
-        feet: list[FootTruth] = []
-        sole_forces: list[list[float]] = []
-        for i in (0, 1):
-            a = acc_f[i]
-            p_sole, _, v_sole = soles[i]
-            fn_sum = a[6]
+            # Contacts (the force on body A is N n + f1 d1 + f2 d2): total force and moment
+            # about the sole centre, sum of N, N mu and N p; in the sole frame, the position
+            # (x, y) and force of each point for the sole sensors.
+            sx, sy, sz = p_sole
+            tf0 = tf1 = tf2 = tm0 = tm1 = tm2 = fn_sum = fn_mu = np0 = np1 = np2 = 0.0
+            s0 = s1 = s2 = su0 = su1 = su2 = sv0 = sv1 = sv2 = sw0 = sw1 = sw2 = 0.0
+            points: list[tuple[float, float, float, float, float]] = []
+            bilinear = sole_due and rect is not None
+            for cp in foot_contacts[i]:
+                _, body_a, body_b, _, _, pos_a, pos_b, nrm, _, fn, l1, d1, l2, d2 = cp
+                if body_a == body:
+                    pos, other = pos_a, body_b
+                    f0 = fn * nrm[0] + l1 * d1[0] + l2 * d2[0]
+                    f1 = fn * nrm[1] + l1 * d1[1] + l2 * d2[1]
+                    f2 = fn * nrm[2] + l1 * d1[2] + l2 * d2[2]
+                else:  # the robot is body B: minus the force on A
+                    pos, other = pos_b, body_a
+                    f0 = -(fn * nrm[0] + l1 * d1[0] + l2 * d2[0])
+                    f1 = -(fn * nrm[1] + l1 * d1[1] + l2 * d2[1])
+                    f2 = -(fn * nrm[2] + l1 * d1[2] + l2 * d2[2])
+                px, py, pz = pos
+                rx, ry, rz = px - sx, py - sy, pz - sz
+                tf0 += f0
+                tf1 += f1
+                tf2 += f2
+                tm0 += ry * f2 - rz * f1  # moment (p - p_sole) x f
+                tm1 += rz * f0 - rx * f2
+                tm2 += rx * f1 - ry * f0
+                fn_sum += fn
+                fn_mu += fn * mu_by_body.get(other, nan)
+                np0 += fn * px
+                np1 += fn * py
+                np2 += fn * pz
+                if not sole_due:
+                    continue
+                # Position (x, y) and force in the sole frame: R^T (.) with r row-major.
+                xs = r[0] * rx + r[3] * ry + r[6] * rz
+                ys = r[1] * rx + r[4] * ry + r[7] * rz
+                gx = r[0] * f0 + r[3] * f1 + r[6] * f2
+                gy = r[1] * f0 + r[4] * f1 + r[7] * f2
+                gz = r[2] * f0 + r[5] * f1 + r[8] * f2
+                if not bilinear:
+                    points.append((xs, ys, gx, gy, gz))
+                    continue
+                # Bilinear shares (SensorSuite.sole_forces_from_contacts, summed here).
+                u = (xs - x0) / len_x
+                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+                v = (ys - y0) / len_y
+                v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+                uv = u * v
+                s0 += gx
+                s1 += gy
+                s2 += gz
+                su0 += u * gx
+                su1 += u * gy
+                su2 += u * gz
+                sv0 += v * gx
+                sv1 += v * gy
+                sv2 += v * gz
+                sw0 += uv * gx
+                sw1 += uv * gy
+                sw2 += uv * gz
+            count = len(foot_contacts[i])
+            if not sole_due or count == 0:
+                sole_forces += self._zero_sole
+            elif bilinear:
+                sole_forces += sensors.sole_forces_from_sums(
+                    (s0, s1, s2, su0, su1, su2, sv0, sv1, sv2, sw0, sw1, sw2)
+                )
+            else:
+                sole_forces += sensors.sole_forces_from_contacts(points)
+
             speed = math.hypot(v_sole[0], v_sole[1])
             self._sliding_speed[i] = speed
             if fn_sum > 0.0:
                 inv = 1.0 / fn_sum
-                cop = np.array(acc_p[i]) * inv
-                mu = a[7] * inv
+                cop = (np0 * inv, np1 * inv, np2 * inv)
+                mu = fn_mu * inv
             else:
-                cop = np.full(3, math.nan)
-                mu = math.nan
-            sole_forces.append(self.sensors.sole_forces_from_contacts(sole_pts[i]))
+                cop = (nan, nan, nan)
+                mu = nan
+            truth_values += (tf0, tf1, tf2, tm0, tm1, tm2, *cop, *p_sole, *v_sole)
+            foot_scalars.append((fn_sum, count, math.hypot(tf0, tf1), speed, mu))
+
+        # Sensor reading (the values flat, in the bank's channel order), then ground truth.
+        time = self._step * dt
+        reading = sensors.read_values(
+            self._step,
+            time,
+            [*wrench, *foot_acc, *imu, *q_list, *dq_list, *sole_forces],
+            tau,
+            clipped,
+        )
+        # Ground truth (its arrays: slices of one flat array, see __init__).
+        truth_values += (
+            *p_root,
+            *_quat_from_rows(r_root),
+            *v_root,
+            *base_w,
+            cx * inv_m,
+            cy * inv_m,
+            cz * inv_m,
+            vx * inv_m,
+            vy * inv_m,
+            vz * inv_m,
+            *q_list,
+            *dq_list,
+        )
+        if self._truth_buffer is None:
+            tb = np.empty(self._truth_packer.size // 8)
+            self._truth_packer.pack_into(tb.data, 0, *truth_values)
+            arrays = [tb[s] for s in self._truth_slices]
+        else:
+            view, arrays = self._truth_buffer
+            self._truth_packer.pack_into(view, 0, *truth_values)
+        feet = []
+        for i, (fn_sum, count, tangential, speed, mu) in enumerate(foot_scalars):
+            force, moment, cop_array, position, velocity = arrays[5 * i : 5 * i + 5]
             feet.append(
-                FootTruth(
+                new_foot_truth(
                     in_contact=fn_sum > 0.0,
-                    n_contact_points=int(a[8]),
-                    force_in_world=np.array(a[0:3]),
-                    moment_in_world=np.array(a[3:6]),
-                    cop_in_world=cop,
+                    n_contact_points=count,
+                    force_in_world=force,
+                    moment_in_world=moment,
+                    cop_in_world=cop_array,
                     normal_force=fn_sum,
-                    tangential_force=math.hypot(a[0], a[1]),
-                    sole_position_in_world=np.array(p_sole),
-                    sole_velocity_in_world=np.array(v_sole),
+                    tangential_force=tangential,
+                    sole_position_in_world=position,
+                    sole_velocity_in_world=velocity,
                     sliding_speed=speed,
                     mu=mu,
-                    mu_static=self.emulation.static_coefficient(mu),
+                    mu_static=emulation.static_coefficient(mu),
                     mu_applied=mu * self._multiplier[i],
                     friction_limit=mu * fn_sum,
                 )
             )
-
-        # Sensor reading, then ground truth.
-        time = self._step * dt
-        reading = self.sensors.read(
-            self._step,
-            time,
-            q,
-            dq,
-            np.array(imu_f),
-            np.array(imu_w),
-            np.array(wrench),
-            np.array(foot_acc),
-            np.array(sole_forces),
-            tau,
-            clipped,
-        )
-        # Ground truth.
         tilt = math.acos(max(-1.0, min(1.0, r_trunk[8])))
         height = p_trunk[2]
         cfg = self.sim_config
-        truth = GroundTruth(
+        truth = new_ground_truth(
             time=time,
             feet=(feet[0], feet[1]),
             other_contact=other_contact,
-            base_position_in_world=np.array(p_root),
-            base_orientation_in_world=np.array(_quat_from_rows(r_root)),
-            base_linear_velocity_in_world=np.array(v_root),
-            base_angular_velocity_in_world=np.array(base_w),
-            com_position_in_world=np.array((cx * inv_m, cy * inv_m, cz * inv_m)),
-            com_velocity_in_world=np.array((vx * inv_m, vy * inv_m, vz * inv_m)),
-            joint_positions=q,
-            joint_velocities=dq,
+            base_position_in_world=arrays[10],
+            base_orientation_in_world=arrays[11],
+            base_linear_velocity_in_world=arrays[12],
+            base_angular_velocity_in_world=arrays[13],
+            com_position_in_world=arrays[14],
+            com_velocity_in_world=arrays[15],
+            joint_positions=arrays[16],
+            joint_velocities=arrays[17],
             trunk_height=height,
             trunk_tilt=tilt,
             fallen=height < cfg.fall_min_trunk_height or tilt > cfg.fall_max_tilt,
@@ -629,8 +785,39 @@ class World:
 
 
 def _quat_from_rows(r: Sequence[float]) -> list[float]:
-    """Quaternion (x, y, z, w) of a row-major 9-tuple rotation matrix."""
-    return _quat_from_matrix(np.asarray(r, dtype=float).reshape(3, 3))
+    """Quaternion (x, y, z, w) of a row-major 9-tuple rotation matrix (Shepperd's method).
+
+    :func:`_quat_from_matrix` on Python floats (the same operations, without NumPy).
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (float(v) for v in r)
+    tr = r00 + r11 + r22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w = 0.25 * s
+        x = (r21 - r12) / s
+        y = (r02 - r20) / s
+        z = (r10 - r01) / s
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        w = (r21 - r12) / s
+        x = 0.25 * s
+        y = (r01 + r10) / s
+        z = (r02 + r20) / s
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        w = (r02 - r20) / s
+        x = (r01 + r10) / s
+        y = 0.25 * s
+        z = (r12 + r21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        w = (r10 - r01) / s
+        x = (r02 + r20) / s
+        y = (r12 + r21) / s
+        z = 0.25 * s
+    if w < 0.0:
+        x, y, z, w = -x, -y, -z, -w
+    return [x, y, z, w]
 
 
 def _quat_from_matrix(r: Array) -> list[float]:

@@ -1,0 +1,133 @@
+"""The gating of the walker by the slip predictor (controller/reactions.py), on synthetic
+inputs: cone tightening, the governor stretching the steps, hysteresis, recovery, the
+immediate reaction to a slip, and the baseline doing nothing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.footsteps import Footstep
+from controller.gait_config import GaitConfig
+from controller.reactions import FootEstimate, SlipReactions
+from controller.reactions_config import ReactionsConfig, TighteningConfig
+from controller.walk_pattern import WalkPattern
+
+DT = 0.001
+
+
+def make(mode: str = "slip_aware", **cfg) -> tuple[SlipReactions, WalkPattern]:
+    gait = GaitConfig()
+    pattern = WalkPattern(
+        gait,
+        Footstep("left", 0.0, 0.095, 0.0),
+        Footstep("right", 0.0, -0.095, 0.0),
+        foot_length=0.24,
+        foot_width=0.15,
+    )
+    reactions = SlipReactions(ReactionsConfig(mode=mode, **cfg), pattern, gait.mu_nominal, DT)
+    return reactions, pattern
+
+
+def est(state: int = 0, detected: bool = False, mu_c: float = 0.8, margin: float = 0.05):
+    return FootEstimate(state, detected, mu_c, mu_c - margin)
+
+
+def step(reactions, pattern, t, estimates):
+    sample = pattern.update(t)
+    stance = tuple(sample.stance_sides)
+    c = sample.com_position_in_world
+    v = sample.com_velocity_in_world
+    return reactions.update(sample.t, stance, estimates, c, v), sample
+
+
+def test_baseline_returns_the_nominal_mu_and_never_edits_the_plan() -> None:
+    reactions, pattern = make("none")
+    version = pattern.plan.version
+    for k in range(3000):
+        mu, _ = step(reactions, pattern, k * DT, {f: est(2, True, 0.1) for f in ("left", "right")})
+        assert mu == {"left": 0.8, "right": 0.8}
+    assert pattern.plan.version == version
+    assert reactions.sigma == 1.0
+
+
+def test_a_flagged_foot_lowers_its_mu_in_the_qp() -> None:
+    """mu_QP = min(nominal, max(floor, mu_c - min(mu_ms, (1 - rho) mu_c))) per foot."""
+    reactions, pattern = make()
+    mu, _ = step(reactions, pattern, 0.0, {"left": est(0, False, 0.3), "right": est()})
+    assert mu["left"] == pytest.approx(0.25)  # 0.3 - 0.05
+    assert mu["right"] == pytest.approx(0.75)
+    mu, _ = step(reactions, pattern, DT, {"left": est(2, True, 0.05), "right": est()})
+    assert mu["left"] == pytest.approx(0.04)  # the margin capped at 20 % of 0.05
+    mu, _ = step(reactions, pattern, 2 * DT, {"left": est(2, True, 0.01), "right": est()})
+    assert mu["left"] == TighteningConfig().floor  # never below the floor
+    mu, _ = step(reactions, pattern, 3 * DT, {"left": est(0, False, 2.0), "right": est()})
+    assert mu["left"] == 0.8  # never above the nominal value
+
+
+def _durations(plan, first: int) -> list[float]:
+    return [s.single_support_duration for s in plan.steps[first:]]
+
+
+def test_flags_stretch_the_coming_steps_then_recovery_restores_them() -> None:
+    reactions, pattern = make()
+    plan = pattern.plan
+    nominal_ss = plan.steps[-2].single_support_duration
+    nominal_len = abs(plan.step_vector(len(plan.steps) - 3)[0])
+    # Walk 3 s with the stance feet flagged tends_to_slip on a 0.8 floor (no slip).
+    t = 0.0
+    for k in range(3000):
+        t = k * DT
+        step(reactions, pattern, t, {f: est(1, False, 0.8) for f in ("left", "right")})
+    assert reactions.sigma < 1.0
+    late = plan.steps[-2]
+    assert late.single_support_duration > nominal_ss  # longer steps ...
+    assert abs(plan.step_vector(len(plan.steps) - 3)[0]) < nominal_len  # ... shorter ones
+    assert late.double_support_duration / (
+        late.double_support_duration + late.single_support_duration
+    ) > GaitConfig().double_support_ratio  # ... with more double support
+    slowed = reactions.sigma
+    # Hysteresis: right after the flags stop, nothing is released yet.
+    t0 = t
+    for k in range(1, 1000):
+        step(reactions, pattern, t0 + k * DT, {f: est() for f in ("left", "right")})
+    assert reactions.sigma == slowed
+    # Recovery: flag-free for long enough, the level returns to the nominal gait.
+    for k in range(1000, 15000):
+        step(reactions, pattern, t0 + k * DT, {f: est() for f in ("left", "right")})
+        if reactions.sigma == 1.0:
+            break
+    assert reactions.sigma == 1.0
+
+
+def test_a_low_estimate_caps_the_level_through_the_plan_check() -> None:
+    """With mu_c = 0.1 under the stance feet (no flags at all), the plan check slows the walk
+    until the planned |c''| / g stays below 0.1 minus the margin."""
+    reactions, pattern = make()
+    for k in range(1500):
+        step(reactions, pattern, k * DT, {f: est(0, False, 0.1) for f in ("left", "right")})
+    assert reactions.plan_checks >= 1
+    assert reactions.sigma < 1.0
+    assert reactions.governor is not None
+    assert reactions.governor.ceiling < 1.0
+
+
+def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
+    reactions, pattern = make()
+    for k in range(1200):
+        step(reactions, pattern, k * DT, {f: est() for f in ("left", "right")})
+    sample = pattern.update(1.2)
+    before = pattern.com_state().position_in_world.copy()
+    measured_com = sample.com_position_in_world + np.array([-0.03, 0.01, 0.0])
+    stance = tuple(sample.stance_sides)
+    estimates = {f: est() for f in ("left", "right")}
+    estimates[stance[0]] = est(2, True, 0.1)
+    reactions.update(sample.t, stance, estimates, measured_com, sample.com_velocity_in_world)
+    assert reactions.slip_reactions == 1
+    # The preview CoM reference moved onto the measured CoM (re-anchoring, gain 1).
+    after = pattern.com_state().position_in_world
+    np.testing.assert_allclose(after, measured_com[:2], atol=1e-12)
+    assert not np.allclose(after, before)
+    # The same slip continuing is one reaction, not one per tick.
+    reactions.update(sample.t + DT, stance, estimates, measured_com, sample.com_velocity_in_world)
+    assert reactions.slip_reactions == 1
