@@ -83,9 +83,10 @@ def test_flags_stretch_the_coming_steps_then_recovery_restores_them() -> None:
     late = plan.steps[-2]
     assert late.single_support_duration > nominal_ss  # longer steps ...
     assert abs(plan.step_vector(len(plan.steps) - 3)[0]) < nominal_len  # ... shorter ones
-    assert late.double_support_duration / (
-        late.double_support_duration + late.single_support_duration
-    ) > GaitConfig().double_support_ratio  # ... with more double support
+    assert (
+        late.double_support_duration / (late.double_support_duration + late.single_support_duration)
+        > GaitConfig().double_support_ratio
+    )  # ... with more double support
     slowed = reactions.sigma
     # Hysteresis: right after the flags stop, nothing is released yet.
     t0 = t
