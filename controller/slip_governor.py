@@ -1082,15 +1082,24 @@ class PlanCheck:
             needed = demand
             candidate = before
             passed = False
+            # If no candidate passes, keep the one that needs the least friction: slowing
+            # down is itself a deceleration that needs friction, so the slowest gait is not
+            # always the least demanding one on the way there.
+            best = (demand, before, within_lead, t_peak)
             while candidate > sigma_min:
                 candidate = max(sigma_min, candidate * shrink)
                 plan = governor.candidate_plan(t, candidate)
                 demand, within_lead, t_peak = self.evaluate(plan)
                 evaluations += 1
+                if demand < best[0]:
+                    best = (demand, candidate, within_lead, t_peak)
                 if demand <= limit:
                     passed = True
                     break
-            governor.set_ceiling(t, candidate)
+            if not passed:
+                demand, candidate, within_lead, t_peak = best
+            if candidate < before or passed:
+                governor.set_ceiling(t, candidate)
             action = "slowed" if passed else "stop"
             (logger.info if passed else logger.warning)(
                 "plan check at t = %.3f s: the plan needs mu %.3f > %.3f (estimate %.3f - margin "
@@ -1103,7 +1112,7 @@ class PlanCheck:
                 before,
                 governor.sigma,
                 demand,
-                "" if passed else ": even sigma_min fails, stop stepping",
+                "" if passed else ": no candidate passes; kept the least demanding",
             )
         elif governor.ceiling < 1.0:
             candidate = min(1.0, governor.ceiling / shrink)

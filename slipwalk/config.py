@@ -230,6 +230,8 @@ def _validate_section(obj: Any) -> None:
 
 
 def _default_text(value: Any) -> str:
+    if value is dataclasses.MISSING:
+        return "(required)"
     if dataclasses.is_dataclass(value):
         return "(table)"
     if isinstance(value, tuple):

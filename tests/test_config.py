@@ -164,3 +164,12 @@ def test_parse_override_values() -> None:
     assert parse_override("a.b=true") == (["a", "b"], True)
     _, v = parse_override("a.b=nan")
     assert math.isnan(v)
+
+
+def test_docs_configuration_table_is_up_to_date() -> None:
+    from slipwalk.commands.config_cmd import keys_markdown
+
+    doc = Path(__file__).resolve().parent.parent / "docs" / "configuration.md"
+    assert doc.read_text() == keys_markdown() + "\n", (
+        "docs/configuration.md is stale: run `slipwalk config --keys > docs/configuration.md`"
+    )

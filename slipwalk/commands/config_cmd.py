@@ -11,8 +11,18 @@ __all__ = ["add_parser", "keys_markdown", "run"]
 
 
 def keys_markdown() -> str:
-    """All configuration keys as a Markdown table (the README's reference)."""
-    lines = ["| key | default | unit | meaning |", "| --- | --- | --- | --- |"]
+    """All configuration keys as a Markdown table (docs/configuration.md)."""
+    lines = [
+        "# Configuration keys",
+        "",
+        "Every key of every section, with its default, unit and meaning, as printed by",
+        "`slipwalk config --keys` (a test checks that this file is up to date; regenerate it",
+        "with `slipwalk config --keys > docs/configuration.md`). Keys under `[]` are those of",
+        "each table of an array of tables (for example each `[[floor.patches]]`).",
+        "",
+        "| key | default | unit | meaning |",
+        "| --- | --- | --- | --- |",
+    ]
     for key, default, unit, doc in describe_keys(Settings):
         lines.append(f"| `{key}` | `{default}` | {unit} | {doc.replace('|', '/')} |")
     return "\n".join(lines)
