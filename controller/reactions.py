@@ -128,6 +128,8 @@ class SlipReactions:
             # mu_suf = mu_c - mu_ms, with the margin capped at (1 - keep) mu_c.
             mu = max(e.mu_suf, keep * e.mu_c)
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
+        if len(stance) == 1 and cfg.tightening.single_support == "nominal":
+            self.mu[stance[0]] = self.mu_nominal
         states = {foot: estimates[foot].state for foot in stance}
         self.governor.update(t, states)
 

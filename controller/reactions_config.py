@@ -220,6 +220,14 @@ class TighteningConfig:
         doc="mu_QP never goes below this (a cone of zero would forbid walking)",
         ge=0.0,
     )
+    single_support: Literal["estimate", "nominal"] = setting(
+        "nominal",
+        unit="-",
+        doc='the cone of a foot alone on the ground: "estimate" (as in double support) or '
+        '"nominal" (measured: on ice a tightened lone cone keeps the foot from sliding under a '
+        "CoM whose sideways momentum it cannot stop, and the robot falls sideways; tightening "
+        "only pays where it moves load to the other foot)",
+    )
     keep_share: float = setting(
         0.8,
         unit="1",
