@@ -1115,22 +1115,30 @@ class PlanCheck:
                 "" if passed else ": no candidate passes; kept the least demanding",
             )
         elif governor.ceiling < 1.0:
-            candidate = min(1.0, governor.ceiling / shrink)
-            faster_plan = governor.candidate_plan(t, candidate)
-            faster, faster_within, faster_peak = self.evaluate(faster_plan)
-            evaluations += 1
-            if faster <= limit - self._config.raise_margin:
-                governor.set_ceiling(t, candidate)
-                if governor.sigma != before:
-                    demand, within_lead, t_peak = faster, faster_within, faster_peak
-                logger.info(
-                    "plan check at t = %.3f s: sigma ceiling raised to %.3f (needs mu %.3f <= "
-                    "%.3f)",
-                    t,
-                    governor.ceiling,
-                    faster,
-                    limit - self._config.raise_margin,
-                )
+            # Recovery: the fastest level that passes with raise_margin to spare, from the
+            # nominal gait down to one notch above the present ceiling.
+            candidates = []
+            candidate = 1.0
+            while candidate > governor.ceiling * (1.0 + 1e-9):
+                candidates.append(candidate)
+                candidate *= shrink
+            for candidate in candidates:
+                faster_plan = governor.candidate_plan(t, candidate)
+                faster, faster_within, faster_peak = self.evaluate(faster_plan)
+                evaluations += 1
+                if faster <= limit - self._config.raise_margin:
+                    governor.set_ceiling(t, candidate)
+                    if governor.sigma != before:
+                        demand, within_lead, t_peak = faster, faster_within, faster_peak
+                    logger.info(
+                        "plan check at t = %.3f s: sigma ceiling raised to %.3f (needs mu %.3f "
+                        "<= %.3f)",
+                        t,
+                        governor.ceiling,
+                        faster,
+                        limit - self._config.raise_margin,
+                    )
+                    break
         lead = self._pattern.plan.replan_lead_time
         if within_lead > limit and t - self._t_last_lead_warning >= lead:
             # the frozen window is a new one only every lead time: warn once per window

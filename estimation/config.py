@@ -115,6 +115,14 @@ class EstimatorConfig:
         "declared (rejects the jolt of the other foot's touch-down; 0: the paper, one sample)",
         ge=0.0,
     )
+    slip_statistic: Literal["min", "median"] = setting(
+        "min",
+        unit="-",
+        doc='Step 5 with "min": every slipping sample lowers F_c (Eq. 58, the paper); with '
+        '"median": once per detected slip, with the median friction force of that slip (a foot '
+        "that rocks without sliding fires the accelerometer too, and its static-friction "
+        "samples drag the minimum down)",
+    )
     recovery_rate: float = setting(
         0.0,
         unit="N/s or 1/s",

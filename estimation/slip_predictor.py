@@ -16,7 +16,8 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
    slip is ``slipping``; the foot's state is the worst of its axes;
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
-   (Eqs. 53-57);
+   (Eqs. 53-57); with the extension ``slip_statistic = "median"`` Step 5 runs once per
+   detected slip, when it ends, with the median friction force of the slip;
 6. optionally (``recovery_rate > 0``, an extension against lock-in), raises the Coulomb
    estimate towards its prior while the foot is in contact and has not slipped for
    ``recovery_delay`` (:meth:`AxisFrictionEstimator.recover`).
@@ -44,6 +45,15 @@ __all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
 _isfinite = math.isfinite
 _sqrt = math.sqrt
 _NO_SLIP = int(SlipState.NO_SLIP)
+_MAX_SLIP_SAMPLES = 500  # slip_statistic = "median": a longer slip is applied in pieces
+
+
+def _median(values: list[float]) -> float:
+    """Median of the magnitudes of a slip's friction forces."""
+    mags = sorted(abs(v) for v in values)
+    n = len(mags)
+    mid = n // 2
+    return mags[mid] if n % 2 else 0.5 * (mags[mid - 1] + mags[mid])
 
 
 class FootSlipPredictor:
@@ -76,6 +86,8 @@ class FootSlipPredictor:
         "_recovery",
         "_recovery_delay_samples",
         "_settle_samples",
+        "_slip_buffers",
+        "_use_median",
         "_since_slip",
         "_thr_contact",
         "_thr_force",
@@ -112,6 +124,8 @@ class FootSlipPredictor:
         self._det_samples = max(1, round(config.detection_time / config.sample_period))
         self._contact_samples = 0
         self._det_counts = [0] * len(self.axis_names)
+        self._use_median = config.slip_statistic == "median"
+        self._slip_buffers: list[list[float]] = [[] for _ in self.axis_names]
         self.axis_states = [_NO_SLIP] * len(self.axis_names)
         self.contact = False
         self.slip_detected = False
@@ -119,6 +133,13 @@ class FootSlipPredictor:
         self.valid = True
         self.invalid_count = 0
         self.samples = 0
+
+    def _close_slips(self) -> None:
+        """Apply Step 5 for slips still being collected (the foot left the floor)."""
+        for est, buffer in zip(self.axes, self._slip_buffers, strict=True):
+            if buffer:
+                est.update_slipping(_median(buffer))
+                buffer.clear()
 
     def reset(self) -> None:
         """Back to the initial estimates (Step 1) and zero counters."""
@@ -175,6 +196,7 @@ class FootSlipPredictor:
         if self._contact_samples <= self._settle_samples:
             # Step 2 / Eq. 52: out of contact (or a touch-down still settling), estimates hold.
             self._det_counts = [0] * len(self._det_counts)
+            self._close_slips()
             self.contact = False
             self.slip_detected = False
             self.state = _NO_SLIP
@@ -233,8 +255,19 @@ class FootSlipPredictor:
                 worst = s
             if det:
                 any_detected = True
-                est.update_slipping(f[i] * scale)
+                if self._use_median:
+                    buffer = self._slip_buffers[i]
+                    buffer.append(f[i] * scale)
+                    if len(buffer) >= _MAX_SLIP_SAMPLES:
+                        est.update_slipping(_median(buffer))
+                        buffer.clear()
+                else:
+                    est.update_slipping(f[i] * scale)
             else:
+                buffer = self._slip_buffers[i]
+                if buffer:  # a slip just ended: Step 5 once, with its median friction
+                    est.update_slipping(_median(buffer))
+                    buffer.clear()
                 est.update_sticking(f_t)
         self.slip_detected = any_detected
         self.state = worst

@@ -450,3 +450,25 @@ def test_settle_and_persistence_extensions_reject_touchdown_transients() -> None
     paper.update(20.0, 0.0, 300.0, 60.0, 0.0)
     # |F_t - m_f a| / F_N = |20 - 2 * 60| / 300
     assert paper.slip_detected and paper.axes[0].f_c == pytest.approx(100.0 / 300.0)
+
+
+def test_median_slip_statistic_resists_static_samples_inside_a_slip() -> None:
+    """A detected slip whose samples are mostly the kinetic friction (0.08 F_N) with a few
+    static ones (a rocking foot, 0.01 F_N): the paper's minimum (Eq. 58) takes 0.01; the
+    median extension takes 0.08, once, when the slip ends."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.05)
+    base = EstimatorConfig(axes="norm", domain="coefficient", coefficient=prior)
+    ratios = [0.08] * 40 + [0.01] * 5 + [0.08] * 40
+    results = {}
+    for statistic in ("min", "median"):
+        p = FootSlipPredictor(replace(base, slip_statistic=statistic))
+        a = 2.0  # m/s^2: the detector fires (Tr = 0.9)
+        for r in ratios:
+            # F_t chosen so that F_f = F_t - m_f a = r F_N, with m_f = 2 kg and F_N = 1000 N.
+            p.update(r * 1000.0 + 2.0 * a, 0.0, 1000.0, a, 0.0)
+        if statistic == "median":
+            assert p.axes[0].f_c == 0.8  # nothing applied while the slip lasts
+        p.update(10.0, 0.0, 1000.0, 0.0, 0.0)  # the slip ends
+        results[statistic] = p.axes[0].f_c
+    assert results["min"] == pytest.approx(0.01)
+    assert results["median"] == pytest.approx(0.08)

@@ -585,9 +585,9 @@ def test_plan_check_says_stop_when_even_sigma_min_fails(gains: PreviewGains) -> 
 
 
 def test_plan_check_gives_the_speed_back_as_the_estimate_recovers(gains: PreviewGains) -> None:
-    """After a slow-down, a good estimate raises the ceiling one notch (x 1/shrink_factor) per
-    check back to 1; an estimate that the faster plan passes by less than raise_margin holds
-    the ceiling (hysteresis)."""
+    """After a slow-down, a good estimate raises the ceiling to the fastest level that passes
+    (back to 1 on a good floor, in one check); an estimate that even the next faster plan
+    passes by less than raise_margin holds the ceiling (hysteresis)."""
     pattern, governor, check = _checked_walk(gains)
     nominal, _, _ = check.evaluate()
     shrink = check.config.shrink_factor
@@ -603,14 +603,14 @@ def test_plan_check_gives_the_speed_back_as_the_estimate_recovers(gains: Preview
     holding = PlanCheck(pattern, governor, PlanCheckConfig(raise_margin=r))
     verdict = holding.ensure(d_up - r / 2, 0.0)
     assert verdict.action == "proceed" and governor.sigma == slowed
-    # a good floor: back to 1 in ceil(log(1 / sigma) / log(1 / shrink)) checks
-    n_checks = math.ceil(math.log(slowed) / math.log(shrink) - 1e-9)
-    ceilings = [check.ensure(1.0, 0.05).ceiling for _ in range(n_checks)]
-    assert ceilings[-1] == 1.0 and governor.sigma == 1.0
-    assert all(
-        b == pytest.approx(min(1.0, a / shrink))
-        for a, b in zip([slowed, *ceilings], ceilings, strict=False)
-    )
+    # a good floor: back to the nominal gait at the next check
+    assert check.ensure(1.0, 0.05).ceiling == 1.0 and governor.sigma == 1.0
+    # a middling floor: the fastest level whose plan passes, one of the notches
+    check.ensure(0.6 * nominal, 0.0)
+    low = governor.sigma
+    check.ensure(0.8 * nominal, 0.0)
+    assert low < governor.sigma <= 1.0
+    assert check.evaluate()[0] <= 0.8 * nominal - check.config.raise_margin + 1e-12
 
 
 def test_costs_of_update_and_of_the_plan_check(gains: PreviewGains) -> None:
