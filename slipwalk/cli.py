@@ -40,7 +40,18 @@ def _common_parser() -> argparse.ArgumentParser:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from slipwalk.commands import bench, config_cmd, course, estimate, example_log, walk
+    from slipwalk.commands import (
+        bench,
+        config_cmd,
+        course,
+        estimate,
+        example_log,
+        report,
+        sweep,
+        tune,
+        view,
+        walk,
+    )
 
     parser = argparse.ArgumentParser(
         prog="slipwalk",
@@ -48,7 +59,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     common = _common_parser()
-    for module in (walk, course, estimate, example_log, config_cmd, bench):
+    for module in (
+        walk,
+        course,
+        estimate,
+        example_log,
+        config_cmd,
+        bench,
+        view,
+        sweep,
+        tune,
+        report,
+    ):
         module.add_parser(sub, common)
     return parser
 

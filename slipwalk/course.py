@@ -22,16 +22,12 @@ Headline figures (``DIR/course.json``):
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
+import functools
 import logging
 import math
-import multiprocessing
 import statistics
-import traceback
 from collections.abc import Iterable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,7 +35,7 @@ from typing import Any
 from slipwalk.course_config import CourseConfig
 from slipwalk.errors import UserError
 from slipwalk.outputs import prepare_out_dir, write_json
-from slipwalk.progress import ProgressBar
+from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, result_row, run_jobs
 
 __all__ = [
     "CourseConfig",
@@ -54,36 +50,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 MODES = ("none", "slip_aware", "oracle")
-CSV_FIELDS = (
-    "run",
-    "mode",
-    "mu",
-    "seed",
-    "status",
-    "error",
-    "fell",
-    "fall_time_s",
-    "crossed",
-    "time_to_goal_s",
-    "distance_m",
-    "duration_s",
-    "walking_speed_mps",
-    "mean_speed_mps",
-    "slip_events",
-    "slip_distance_m",
-    "peak_slip_speed_mps",
-    "recall",
-    "precision",
-    "lead_time_s_median",
-    "false_alarms_per_step",
-    "controller_utilization",
-    "mu_error_mae",
-    "lower_bound_ok_share",
-    "qp_failures",
-    "slip_reactions",
-    "sigma_min_reached",
-    "real_time_factor",
-)
+CSV_FIELDS = ("run", "mode", "mu", "seed", "status", "error", *METRIC_FIELDS)
 
 
 @dataclass(frozen=True)
@@ -147,42 +114,18 @@ def apply_mu(settings: Any, mu: float, seed: int, mode: str | None = None) -> An
     return dataclasses.replace(settings, floor=floor, run=run, reactions=reactions)
 
 
+def _labels(spec: RunSpec) -> dict[str, Any]:
+    return {"mode": spec.mode, "mu": spec.mu, "seed": spec.seed}
+
+
 def _row(spec: RunSpec, metrics: dict[str, Any] | None, error: str = "") -> dict[str, Any]:
-    row: dict[str, Any] = {"run": spec.name, "mode": spec.mode, "mu": spec.mu, "seed": spec.seed}
-    if metrics is None:
-        row.update(status="error", error=error)
-        return row
-    row["status"] = "interrupted" if metrics.get("interrupted") else "ok"
-    row["error"] = ""
-    for key in CSV_FIELDS[6:]:
-        if key == "crossed":
-            continue
-        row[key] = metrics.get(key)
-    row["crossed"] = bool(not metrics.get("fell") and metrics.get("time_to_goal_s") is not None)
-    return row
+    return result_row(spec.name, _labels(spec), metrics, error)
 
 
-def _run_one(settings: Any, spec: RunSpec, out: str) -> dict[str, Any]:
-    """Worker: one walk; never raises (the error is returned in the row)."""
-    logging.getLogger().setLevel(logging.ERROR)
-    from slipwalk.walk_run import run_walk
-
-    try:
-        run_settings = apply_mu(settings, spec.mu, spec.seed, spec.mode)
-        metrics = run_walk(run_settings, out, progress=False)
-        return _row(spec, metrics)
-    except KeyboardInterrupt:
-        return _row(spec, None, "interrupted")
-    except Exception as exc:  # a crashed run must not take the others down
-        return _row(spec, None, f"{type(exc).__name__}: {exc} | {traceback.format_exc(limit=3)}")
-
-
-def _finished(path: Path) -> dict[str, Any] | None:
-    try:
-        metrics = json.loads((path / "metrics.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return None if metrics.get("interrupted") else metrics
+def _job(settings: Any, spec: RunSpec) -> RunJob:
+    """The walk of a spec: the course's settings, its mu, seed and mode applied in the worker."""
+    prepare = functools.partial(apply_mu, mu=spec.mu, seed=spec.seed, mode=spec.mode)
+    return RunJob(spec.name, _labels(spec), settings, prepare)
 
 
 def run_course(
@@ -204,39 +147,15 @@ def run_course(
     out = prepare_out_dir(out_dir)
     (out / "runs").mkdir(exist_ok=True)
     specs = [RunSpec(m, float(mu), int(s)) for m in modes for mu in mu_grid for s in seeds]
-    rows: list[dict[str, Any]] = []
-    todo: list[RunSpec] = []
-    for spec in specs:
-        done = _finished(out / "runs" / spec.name)
-        if done is not None:
-            rows.append(_row(spec, done))
-        else:
-            todo.append(spec)
-    logger.info("%d runs, %d already done", len(specs), len(specs) - len(todo))
-    csv_path = out / "runs.csv"
-    with csv_path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, CSV_FIELDS)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow(row)
-        fh.flush()
-        bar = ProgressBar(len(specs), "course", "runs", enabled=progress)
-        bar.update(len(rows))
-        ctx = multiprocessing.get_context("spawn")
-        try:
-            with ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=ctx) as pool:
-                futures: dict[Future[dict[str, Any]], RunSpec] = {
-                    pool.submit(_run_one, settings, spec, str(out / "runs" / spec.name)): spec
-                    for spec in todo
-                }
-                for fut in as_completed(futures):
-                    row = fut.result()
-                    rows.append(row)
-                    writer.writerow(row)
-                    fh.flush()
-                    bar.update(len(rows), f"last: {row['run']} {row['status']}")
-        finally:
-            bar.close()
+    rows = run_jobs(
+        [_job(settings, spec) for spec in specs],
+        out / "runs",
+        out / "runs.csv",
+        CSV_FIELDS,
+        workers=max(1, jobs),
+        progress=progress,
+        label="course",
+    )
     summary = course_summary(rows, modes, mu_grid)
     summary["course"] = {
         "vary": settings.course.vary,
