@@ -13,7 +13,8 @@ the same walker, the baseline.
    never above the nominal value, never below the floor.
 2. **Slowing the steps.** The stance feet's states feed the
    :class:`~controller.slip_governor.SlipGovernor` (attack on flags, release with
-   hysteresis); at each touch-down, and when the lowest estimate moves, the
+   hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
+   estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the lowest estimate moves, the
    :class:`~controller.slip_governor.PlanCheck` caps the level so that the planned
    :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus a margin.
    Edits reach the ZMP reference after the plan's replan lead time, without a jump of the
@@ -130,7 +131,7 @@ class SlipReactions:
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
-        states = {foot: estimates[foot].state for foot in stance}
+        states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
 
         # Immediate reaction to a stance foot that starts slipping.
@@ -159,6 +160,20 @@ class SlipReactions:
         if touchdown or (moved and t - self._last_check_t >= cfg.check_interval):
             self._check(t, estimates, stance)
         return self.mu
+
+    def _governor_state(self, e: FootEstimate) -> int:
+        """What the governor reacts to: a detected slip (2), or a tends-to-slip / slipping
+        prediction (1) once the estimate has been lowered by a slip (0 otherwise).
+
+        Before any slip the Coulomb estimate is the prior (or, without a prior, the largest
+        force carried so far: a lower bound), and a force near it says nothing about the
+        floor; the plan check already keeps the plan within the estimate.
+        """
+        if e.slip_detected:
+            return 2
+        if e.state >= 1 and e.mu_c < self.mu_nominal - 1e-9:
+            return 1
+        return 0
 
     def _check(
         self, t: float, estimates: Mapping[str, FootEstimate], stance: tuple[str, ...]

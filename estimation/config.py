@@ -123,6 +123,14 @@ class EstimatorConfig:
         "that rocks without sliding fires the accelerometer too, and its static-friction "
         "samples drag the minimum down)",
     )
+    static_reset_on_slip: bool = setting(
+        False,
+        unit="-",
+        doc="extension: after a detected slip, F_s restarts from the largest force the foot "
+        "carried in that stance before it (this floor's break-away) instead of the all-time "
+        "peak (Eq. 59 holds it); F_st is then this floor's Stribeck drop and Eq. 56 raises F_c "
+        "again when the foot sticks under larger forces on a better floor",
+    )
     recovery_rate: float = setting(
         0.0,
         unit="N/s or 1/s",

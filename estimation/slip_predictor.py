@@ -88,6 +88,8 @@ class FootSlipPredictor:
         "_settle_samples",
         "_since_slip",
         "_slip_buffers",
+        "_stance_peaks",
+        "_static_reset",
         "_thr_contact",
         "_thr_force",
         "_tr",
@@ -126,6 +128,8 @@ class FootSlipPredictor:
         self._det_counts = [0] * len(self.axis_names)
         self._use_median = config.slip_statistic == "median"
         self._slip_buffers: list[list[float]] = [[] for _ in self.axis_names]
+        self._static_reset = config.static_reset_on_slip
+        self._stance_peaks = [0.0] * len(self.axis_names)
         self.axis_states = [_NO_SLIP] * len(self.axis_names)
         self.contact = False
         self.slip_detected = False
@@ -134,11 +138,20 @@ class FootSlipPredictor:
         self.invalid_count = 0
         self.samples = 0
 
+    def _slipped(self, i: int, f_f: float) -> None:
+        """Step 5 on axis i, then (extension) the static peak of this stance as F_s."""
+        est = self.axes[i]
+        est.update_slipping(f_f)
+        if self._static_reset:
+            est.f_s = max(est.f_c, self._stance_peaks[i])
+            f_st = est.f_s - est.f_c
+            est.f_st = f_st if f_st > 0.0 else 0.0
+
     def _close_slips(self) -> None:
         """Apply Step 5 for slips still being collected (the foot left the floor)."""
-        for est, buffer in zip(self.axes, self._slip_buffers, strict=True):
+        for i, buffer in enumerate(self._slip_buffers):
             if buffer:
-                est.update_slipping(_median(buffer))
+                self._slipped(i, _median(buffer))
                 buffer.clear()
 
     def reset(self) -> None:
@@ -197,6 +210,7 @@ class FootSlipPredictor:
             # Step 2 / Eq. 52: out of contact (or a touch-down still settling), estimates hold.
             self._det_counts = [0] * len(self._det_counts)
             self._close_slips()
+            self._stance_peaks = [0.0] * len(self._stance_peaks)
             self.contact = False
             self.slip_detected = False
             self.state = _NO_SLIP
@@ -259,16 +273,19 @@ class FootSlipPredictor:
                     buffer = self._slip_buffers[i]
                     buffer.append(f[i] * scale)
                     if len(buffer) >= _MAX_SLIP_SAMPLES:
-                        est.update_slipping(_median(buffer))
+                        self._slipped(i, _median(buffer))
                         buffer.clear()
                 else:
-                    est.update_slipping(f[i] * scale)
+                    self._slipped(i, f[i] * scale)
             else:
                 buffer = self._slip_buffers[i]
                 if buffer:  # a slip just ended: Step 5 once, with its median friction
-                    est.update_slipping(_median(buffer))
+                    self._slipped(i, _median(buffer))
                     buffer.clear()
                 est.update_sticking(f_t)
+                a = f_t if f_t >= 0.0 else -f_t
+                if a > self._stance_peaks[i]:
+                    self._stance_peaks[i] = a
         self.slip_detected = any_detected
         self.state = worst
         if self._recovery > 0.0:

@@ -163,6 +163,7 @@ class ClosedLoop:
                 s.reactions, self.walker.pattern, s.gait.mu_nominal, s.sim.dt_physics
             )
         self._margin = s.estimator.coefficient.margin
+        self._slip_speed = s.metrics.slip_speed
         self.estimates = {
             foot: FootEstimate(0, False, s.gait.mu_nominal, s.gait.mu_nominal)
             for foot in FOOT_NAMES
@@ -213,11 +214,19 @@ class ClosedLoop:
             e.state = p.state
             e.slip_detected = p.slip_detected
             if self.mode == "oracle":
-                pos = self.truth.feet[i].sole_position_in_world
+                # The truth in place of the predictor: the coefficient under the sole, a
+                # slip when the sole truly slides, tends-to-slip when the true ratio enters
+                # the margin below mu.
+                ft = self.truth.feet[i]
+                pos = ft.sole_position_in_world
                 mu = self.world.floor.mu_at(float(pos[0]), float(pos[1]))
                 if math.isfinite(mu):
                     e.mu_c = mu
                     e.mu_suf = mu - self._margin
+                sliding = ft.in_contact and ft.sliding_speed > self._slip_speed
+                ratio = ft.friction_ratio if ft.in_contact else 0.0
+                e.slip_detected = bool(sliding)
+                e.state = 2 if sliding else (1 if ratio > e.mu_suf else 0)
             else:
                 e.mu_c = min(axis.f_c for axis in p.axes)
                 e.mu_suf = min(axis.f_suf for axis in p.axes)

@@ -472,3 +472,28 @@ def test_median_slip_statistic_resists_static_samples_inside_a_slip() -> None:
         results[statistic] = p.axes[0].f_c
     assert results["min"] == pytest.approx(0.01)
     assert results["median"] == pytest.approx(0.08)
+
+
+def test_static_reset_lets_eq56_raise_fc_on_a_better_floor() -> None:
+    """With the prior F_s = 0.8 held for ever (Eq. 59), a slip at 0.08 leaves F_st = 0.72 and
+    Eq. 56 cannot raise F_c until the foot carries 0.8. With static_reset_on_slip, F_s
+    restarts from the stance's break-away (0.09): on a better floor, a foot sticking under
+    0.15 raises F_c to 0.15 - F_st at once."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.02)
+    base = EstimatorConfig(axes="norm", domain="coefficient", coefficient=prior)
+    out = {}
+    for reset in (False, True):
+        p = FootSlipPredictor(replace(base, static_reset_on_slip=reset))
+        for r in np.linspace(0.0, 0.09, 50):  # loading up to break-away, sticking
+            p.update(r * 1000.0, 0.0, 1000.0, 0.0, 0.0)
+        for _ in range(20):  # slipping at 0.08
+            p.update(0.08 * 1000.0 + 2.0 * 2.0, 0.0, 1000.0, 2.0, 0.0)
+        p.update(0.05 * 1000.0, 0.0, 1000.0, 0.0, 0.0)
+        p.update(0.0, 0.0, 0.0, 0.0, 0.0)  # swing
+        for _ in range(5):  # next stance, a better floor: sticking at 0.15
+            p.update(0.15 * 1000.0, 0.0, 1000.0, 0.0, 0.0)
+        out[reset] = (p.axes[0].f_c, p.axes[0].f_s)
+    assert out[False][0] == pytest.approx(0.08) and out[False][1] == 0.8
+    f_c, f_s = out[True]
+    assert f_s == pytest.approx(0.15)
+    assert f_c == pytest.approx(0.15 - (0.09 - 0.08), abs=1e-9)

@@ -74,11 +74,12 @@ def test_flags_stretch_the_coming_steps_then_recovery_restores_them() -> None:
     plan = pattern.plan
     nominal_ss = plan.steps[-2].single_support_duration
     nominal_len = abs(plan.step_vector(len(plan.steps) - 3)[0])
-    # Walk 3 s with the stance feet flagged tends_to_slip on a 0.8 floor (no slip).
+    # Walk 3 s with the stance feet flagged tends_to_slip, their estimate lowered to 0.5 by an
+    # earlier slip (a floor the plan still passes on: only the flags slow the walk).
     t = 0.0
     for k in range(3000):
         t = k * DT
-        step(reactions, pattern, t, {f: est(1, False, 0.8) for f in ("left", "right")})
+        step(reactions, pattern, t, {f: est(1, False, 0.5) for f in ("left", "right")})
     assert reactions.sigma < 1.0
     late = plan.steps[-2]
     assert late.single_support_duration > nominal_ss  # longer steps ...
@@ -99,6 +100,16 @@ def test_flags_stretch_the_coming_steps_then_recovery_restores_them() -> None:
         if reactions.sigma == 1.0:
             break
     assert reactions.sigma == 1.0
+
+
+def test_flags_against_the_prior_do_not_slow_the_walk() -> None:
+    """Before any slip the estimate is the prior: a force near it says nothing about the floor
+    and the governor ignores it (the plan check still guards the plan)."""
+    reactions, pattern = make()
+    version = pattern.plan.version
+    for k in range(3000):
+        step(reactions, pattern, k * DT, {f: est(1, False, 0.8) for f in ("left", "right")})
+    assert reactions.sigma == 1.0 and pattern.plan.version == version
 
 
 def test_a_low_estimate_caps_the_level_through_the_plan_check() -> None:
