@@ -16,8 +16,8 @@ the same walker, the baseline.
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
    estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the
    lowest estimate moves, the :class:`~controller.slip_governor.PlanCheck` caps the level
-   so that the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus a margin.
-   Edits reach the ZMP reference after the plan's replan lead time, without a jump of the
+   so that the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient
+   estimate minus a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump of the
    CoM (preview control).
 3. **Recovery.** The governor releases once the flags stop; the estimate rises back towards
    its prior at ``estimator.recovery_rate`` while no slip is seen (the extension against the
