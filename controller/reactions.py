@@ -14,11 +14,11 @@ the same walker, the baseline.
 2. **Slowing the steps.** The stance feet's states feed the
    :class:`~controller.slip_governor.SlipGovernor` (attack on flags, release with
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
-   estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the
-   lowest estimate moves, the :class:`~controller.slip_governor.PlanCheck` caps the level
-   so that the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient
-   estimate minus a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump of the
-   CoM (preview control).
+   estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the lowest
+   estimate moves, the :class:`~controller.slip_governor.PlanCheck` caps the level so that
+   the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus
+   a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump
+   of the CoM (preview control).
 3. **Recovery.** The governor releases once the flags stop; the estimate rises back towards
    its prior at ``estimator.recovery_rate`` while no slip is seen (the extension against the
    lock-in of tightened cones that keep the forces below the estimate); the plan check then
