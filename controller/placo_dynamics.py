@@ -79,10 +79,15 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from controller.config import ControllerConfig
 from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.task_laws import (
+    feet_mean_yaw,
+    posture_acceleration,
+    swing_acceleration,
+    trunk_acceleration,
+)
 from controller.walk_pattern import PatternSample
 from controller.wbc import QpResult, QpTasks, WholeBodyQP
 from slipwalk.errors import InputFileError, SlipwalkError
@@ -114,11 +119,6 @@ def _import_placo() -> Any:
     return placo
 
 
-def _yaw_rotation(yaw: float) -> FloatArray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def reference_tasks(
     model: RobotModel,
     sample: PatternSample,
@@ -133,9 +133,7 @@ def reference_tasks(
     The CoM acceleration is given (the walker's DCM command of that tick); the others follow
     the walker's laws with the gains of ``config``: trunk level and facing the feet's mean
     yaw, swing feet by PD around the pattern's target with its feed-forward, joints by PD
-    towards ``standing_joint_positions``. The laws are restated here so that the cross-check
-    does not depend on the walker's internals: it needs identical tasks on both sides, not
-    the walker's exact ones.
+    towards ``standing_joint_positions`` (:mod:`controller.task_laws`, as the walker).
 
     Args:
         model: The robot model, updated at the state to compare.
@@ -147,37 +145,18 @@ def reference_tasks(
         mu: Friction coefficient per foot (1).
     """
     left, right = sample.left_foot, sample.right_foot
-    yaw = 0.5 * (left.yaw_in_world + right.yaw_in_world)
-    if abs(left.yaw_in_world - right.yaw_in_world) > math.pi:
-        yaw += math.pi
-    trunk = model.frames["trunk"]
-    err = pin.log3(_yaw_rotation(yaw) @ trunk.rotation_to_world.T)
-    trunk_acc = config.trunk.kp * err - config.trunk.kd * trunk.velocity[3:]
+    yaw = feet_mean_yaw(left.yaw_in_world, right.yaw_in_world)
+    trunk_acc = trunk_acceleration(model.frames["trunk"], yaw, config.trunk)
     swing: dict[str, FloatArray] = {}
-    g = config.swing
     for foot in FOOT_NAMES:
-        if foot in stance:
-            continue
-        target = left if foot == "left" else right
-        terms = model.frames[foot]
-        acc = np.zeros(6)
-        acc[:3] = (
-            target.linear_acceleration_in_world
-            + g.kp * (target.position_in_world - terms.position_in_world)
-            + g.kd * (target.linear_velocity_in_world - terms.velocity[:3])
-        )
-        rot_err = pin.log3(_yaw_rotation(target.yaw_in_world) @ terms.rotation_to_world.T)
-        acc[3:] = (
-            target.angular_acceleration_in_world
-            + g.kp * rot_err
-            + g.kd * (target.angular_velocity_in_world - terms.velocity[3:])
-        )
-        swing[foot] = acc
-    q_j = model.joint_positions(model.q)
-    v_j = model.joint_velocities(model.v)
-    posture = (
-        config.posture.kp * (np.asarray(standing_joint_positions, dtype=np.float64) - q_j)
-        - config.posture.kd * v_j
+        if foot not in stance:
+            target = left if foot == "left" else right
+            swing[foot] = swing_acceleration(model.frames[foot], target, config.swing, np.zeros(6))
+    posture = posture_acceleration(
+        standing_joint_positions,
+        model.joint_positions(model.q),
+        model.joint_velocities(model.v),
+        config.posture,
     )
     return QpTasks(
         stance=tuple(f for f in FOOT_NAMES if f in stance),

@@ -35,13 +35,18 @@ from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 
 from controller.config import ControllerConfig
 from controller.footsteps import Footstep
 from controller.gait_config import GaitConfig
 from controller.reactions import FootEstimate, SlipReactions
 from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.task_laws import (
+    feet_mean_yaw,
+    posture_acceleration,
+    swing_acceleration,
+    trunk_acceleration,
+)
 from controller.walk_pattern import PatternSample, WalkPattern
 from controller.wbc import QpResult, QpTasks, WholeBodyQP
 
@@ -103,11 +108,6 @@ class WalkerOutput:
     zmp_command_in_world: FloatArray
     zmp_measured_in_world: FloatArray
     mu: dict[str, float]
-
-
-def _yaw_rotation(yaw: float) -> FloatArray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 class Walker:
@@ -266,12 +266,8 @@ class Walker:
         )
 
         # Trunk: level, facing the feet's mean yaw.
-        yaw = 0.5 * (sample.left_foot.yaw_in_world + sample.right_foot.yaw_in_world)
-        if abs(sample.left_foot.yaw_in_world - sample.right_foot.yaw_in_world) > math.pi:
-            yaw += math.pi
-        trunk = m.frames["trunk"]
-        err = pin.log3(_yaw_rotation(yaw) @ trunk.rotation_to_world.T)
-        trunk_acc = cfg.trunk.kp * err - cfg.trunk.kd * trunk.velocity[3:]
+        yaw = feet_mean_yaw(sample.left_foot.yaw_in_world, sample.right_foot.yaw_in_world)
+        trunk_acc = trunk_acceleration(m.frames["trunk"], yaw, cfg.trunk)
 
         # Swing feet: PD around the trajectory.
         swing_acc: dict[str, FloatArray] = {}
@@ -283,29 +279,19 @@ class Walker:
             terms = m.frames[foot]
             a = self._swing_acc[foot]
             if target.in_contact:
-                # Late touch-down: keep the foot over its landing point and lower it at
-                # landing_speed until its ankle sensor feels the floor.
-                v_des = self._landing_velocity
+                # Late touch-down: keep the foot over its landing point, flat, and lower it
+                # at landing_speed until its ankle sensor feels the floor.
+                swing_acceleration(terms, target, g_sw, a)
                 a[:3] = g_sw.kp * (target.position_in_world - terms.position_in_world)
                 a[2] = 0.0
-                a[:3] += g_sw.kd * (v_des - terms.velocity[:3])
+                a[:3] += g_sw.kd * (self._landing_velocity - terms.velocity[:3])
             else:
-                a[:3] = (
-                    target.linear_acceleration_in_world
-                    + g_sw.kp * (target.position_in_world - terms.position_in_world)
-                    + g_sw.kd * (target.linear_velocity_in_world - terms.velocity[:3])
-                )
-            rot_err = pin.log3(_yaw_rotation(target.yaw_in_world) @ terms.rotation_to_world.T)
-            a[3:] = (
-                target.angular_acceleration_in_world
-                + g_sw.kp * rot_err
-                + g_sw.kd * (target.angular_velocity_in_world - terms.velocity[3:])
-            )
+                swing_acceleration(terms, target, g_sw, a)
             swing_acc[foot] = a
 
-        posture = cfg.posture.kp * (
-            self.q_posture - reading.joint_positions
-        ) - cfg.posture.kd * np.asarray(reading.joint_velocities)
+        posture = posture_acceleration(
+            self.q_posture, reading.joint_positions, reading.joint_velocities, cfg.posture
+        )
         mu_used = self._mu_default if mu is None else mu
         result = self.qp.solve(
             QpTasks(
