@@ -162,16 +162,18 @@ class SlipReactions:
         return self.mu
 
     def _governor_state(self, e: FootEstimate) -> int:
-        """What the governor reacts to: a detected slip (2), or a tends-to-slip / slipping
-        prediction (1) once the estimate has been lowered by a slip (0 otherwise).
+        """What the governor reacts to: a detected slip (2), or a tends-to-slip prediction (1)
+        once the estimate has been lowered by a slip (0 otherwise).
 
-        Before any slip the Coulomb estimate is the prior (or, without a prior, the largest
-        force carried so far: a lower bound), and a force near it says nothing about the
-        floor; the plan check already keeps the plan within the estimate.
+        Before any slip the Coulomb estimate is the prior, and a force near it says nothing
+        about the floor. Section 6.2's "slipping" (the force at or above the estimate) with
+        the detector quiet is a foot that sticks under more than the estimate: evidence of a
+        better floor (Eq. 56 raises the estimate), not a warning; counting it kept the walk
+        slow after a slippery patch. The plan check keeps the plan within the estimate.
         """
         if e.slip_detected:
             return 2
-        if e.state >= 1 and e.mu_c < self.mu_nominal - 1e-9:
+        if e.state == 1 and e.mu_c < self.mu_nominal - 1e-9:
             return 1
         return 0
 
