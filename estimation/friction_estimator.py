@@ -135,14 +135,16 @@ class AxisFrictionEstimator:
         raises :math:`\hat F_c` only when the foot carries more than
         :math:`\hat F_c + \hat F_{st} = \hat F_s`, which a controller that trusts the
         estimate never asks for (lock-in). The recovery is the controller's doubt: each
-        slip-free moment is weak evidence that the floor is better. :math:`\hat F_s` keeps
-        its meaning (the largest force carried while sticking); :math:`\hat F_{st}` and
-        :math:`F_{suf}` follow Eqs. 60 and 57.
+        slip-free moment is weak evidence that the floor is better. :math:`\hat F_s` rises with
+        it where it is lower (Eq. 55 would otherwise pull :math:`\hat F_c` back to it at the
+        next sticking sample); :math:`\hat F_{st}` and :math:`F_{suf}` follow Eqs. 60 and 57.
         """
         if amount <= 0.0 or self.f_c >= self.ceiling:
             return
         f_c = min(self.f_c + amount, self.ceiling)
         self.f_c = f_c
+        if self.f_s < f_c:
+            self.f_s = f_c
         f_st = self.f_s - f_c
         self.f_st = f_st if f_st > 0.0 else 0.0
         f_suf = f_c - self.margin

@@ -497,3 +497,22 @@ def test_static_reset_lets_eq56_raise_fc_on_a_better_floor() -> None:
     f_c, f_s = out[True]
     assert f_s == pytest.approx(0.15)
     assert f_c == pytest.approx(0.15 - (0.09 - 0.08), abs=1e-9)
+
+
+def test_recovery_is_not_capped_by_the_forces_carried() -> None:
+    """The lock-in: a walker whose cones follow the estimate carries forces below it. With the
+    recovery, F_c still climbs at its rate while the foot sticks under a constant 0.1 (Eq. 55
+    alone would hold it at the largest force carried)."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.02)
+    cfg = EstimatorConfig(
+        axes="norm", domain="coefficient", coefficient=prior, recovery_rate=0.1,
+        recovery_delay=0.5, static_reset_on_slip=True, slip_statistic="median",
+    )
+    p = FootSlipPredictor(cfg)
+    for _ in range(40):  # a slip at 0.05
+        p.update(50.0 + 2.0 * 2.0, 0.0, 1000.0, 2.0, 0.0)
+    p.update(10.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.05)
+    for _ in range(2500):  # 2.5 s sticking under 0.1: 0.5 s delay, then 2 s at 0.1 /s
+        p.update(100.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.1 + 0.2, abs=0.01)
