@@ -71,6 +71,7 @@ __all__ = [
     "PlannedStep",
     "Side",
     "SwingPhase",
+    "convex_hull",
     "feet_overlap",
     "other_side",
     "signed_distance_inside_polygon",
@@ -898,10 +899,10 @@ def support_polygon_in_world(
 ) -> FloatArray:
     """Convex hull (counter-clockwise, (M, 2), m) of the soles of ``feet`` in the world."""
     points = np.concatenate([f.corners_in_world(foot_length, foot_width) for f in feet])
-    return _convex_hull(points)
+    return convex_hull(points)
 
 
-def _convex_hull(points: FloatArray) -> FloatArray:
+def convex_hull(points: FloatArray) -> FloatArray:
     """Andrew's monotone chain; counter-clockwise, no repeated end point."""
     pts = sorted({(float(p[0]), float(p[1])) for p in points})
     if len(pts) <= 2:

@@ -11,7 +11,6 @@ Outputs in the run folder:
 from __future__ import annotations
 
 import logging
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from controller.footsteps import convex_hull, signed_distance_inside_polygon
 from controller.robot_model import FOOT_NAMES
 from controller.walker import WalkerOutput
 from controller.wbc import friction_cone_rows
@@ -48,6 +48,7 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
         c("qp_iterations", (), "i2", "1", "ProxQP iterations"),
         c("qp_solve_us", (), "f4", "us", "time in ProxQP"),
         c("phase", (), "i1", "-", "0 double support, 1 single support (plan)"),
+        c("stance_count", (), "i1", "1", "feet the controller has on the ground (0-2)"),
         c("step_index", (), "i2", "1", "index of the step being prepared or swung"),
         c("finished", (), "?", "-", "the walk plan is finished"),
         c("sigma", (), "f4", "1", "slip governor's slow-down level (1: nominal gait)"),
@@ -76,7 +77,7 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
             "f8",
             "m",
             "signed distance of the measured ZMP inside the "
-            "planned support polygon (> 0 inside; NaN unloaded)",
+            "support polygon of the stance feet (> 0 inside; NaN unloaded)",
         ),
     ]
     for f in FOOT_NAMES:
@@ -130,22 +131,6 @@ def _patch_index(patches: tuple[Any, ...], x: float, y: float) -> int:
     return -1
 
 
-def _signed_distance(point: npt.NDArray[np.float64], polygon: npt.NDArray[np.float64]) -> float:
-    """Signed distance of a point inside a convex counter-clockwise polygon (> 0 inside)."""
-    best = math.inf
-    n = len(polygon)
-    for i in range(n):
-        a, b = polygon[i], polygon[(i + 1) % n]
-        edge = b - a
-        length = math.hypot(edge[0], edge[1])
-        if length == 0.0:
-            continue
-        # Left of the edge (inside for CCW) is positive.
-        d = (edge[0] * (point[1] - a[1]) - edge[1] * (point[0] - a[0])) / length
-        best = min(best, d)
-    return best
-
-
 class _Logger:
     """Fills one log row per tick from the loop's state."""
 
@@ -172,6 +157,7 @@ class _Logger:
         b["qp_iterations"][k] = qp.iterations
         b["qp_solve_us"][k] = qp.solve_us
         b["phase"][k] = 0 if out.pattern.phase == "double_support" else 1
+        b["stance_count"][k] = len(out.stance)
         b["step_index"][k] = out.pattern.step_index
         b["finished"][k] = out.pattern.finished
         reactions = loop.walker.reactions
@@ -192,8 +178,16 @@ class _Logger:
         zmp = out.zmp_measured_in_world
         b["zmp_measured"][k] = zmp
         if np.all(np.isfinite(zmp)):
-            polygon = loop.walker.pattern.support_polygon_in_world()
-            b["support_distance"][k] = _signed_distance(zmp, polygon)
+            # The support polygon of the feet the controller has on the ground, where the
+            # model puts their soles (not where the plan wanted them).
+            model = loop.model
+            corners = [
+                model.frames[f].position_in_world[:2]
+                + model.corners_in_foot[:, :2] @ model.frames[f].rotation_to_world[:2, :2].T
+                for f in out.stance
+            ]
+            polygon = convex_hull(np.concatenate(corners))
+            b["support_distance"][k] = signed_distance_inside_polygon(zmp, polygon)
         else:
             b["support_distance"][k] = np.nan
         for i, f in enumerate(FOOT_NAMES):
@@ -357,7 +351,9 @@ def walk_metrics(
         leave += int(np.count_nonzero(loaded & (ftan > mu * fn * (1 + 1e-6))))
     margins = np.concatenate([log[f"{f}.qp_cone_margin"] for f in FOOT_NAMES])
     margins = margins[np.isfinite(margins)]
-    single = (log["phase"] == 1) & np.isfinite(log["support_distance"])
+    # Single support: one foot on the ground for the controller (the plan's phase can say
+    # single support while the swing foot is still loaded, or already down).
+    single = (log["stance_count"] == 1) & np.isfinite(log["support_distance"])
     zmp_err = np.linalg.norm(log["zmp_measured"] - log["zmp_reference"], axis=1)
     zmp_err_single = zmp_err[single & np.isfinite(zmp_err)]
     # Walking speed: base displacement along the path between the first lift-off and the

@@ -505,8 +505,13 @@ def test_recovery_is_not_capped_by_the_forces_carried() -> None:
     alone would hold it at the largest force carried)."""
     prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.02)
     cfg = EstimatorConfig(
-        axes="norm", domain="coefficient", coefficient=prior, recovery_rate=0.1,
-        recovery_delay=0.5, static_reset_on_slip=True, slip_statistic="median",
+        axes="norm",
+        domain="coefficient",
+        coefficient=prior,
+        recovery_rate=0.1,
+        recovery_delay=0.5,
+        static_reset_on_slip=True,
+        slip_statistic="median",
     )
     p = FootSlipPredictor(cfg)
     for _ in range(40):  # a slip at 0.05

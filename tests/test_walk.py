@@ -83,7 +83,7 @@ def test_qp_forces_stay_in_their_cones(short_walk) -> None:
 
 def test_measured_zmp_inside_support_in_single_support(short_walk) -> None:
     metrics, log, _, _ = short_walk
-    single = (log["phase"] == 1) & np.isfinite(log["support_distance"])
+    single = (log["stance_count"] == 1) & np.isfinite(log["support_distance"])
     assert single.sum() > 1000
     assert np.all(log["support_distance"][single] > 0.0)
     assert metrics["zmp_error_m_rms_single"] < 0.05  # reported in the README
