@@ -41,7 +41,8 @@ def print_summary(metrics: dict[str, object], out: str) -> None:
     lines = [
         f"fell: {'yes at ' + f('fall_time_s') + ' s' if fell else 'no'}; "
         f"distance {f('distance_m')} m in {f('duration_s')} s "
-        f"(mean speed {f('mean_speed_mps')} m/s)",
+        f"(walking speed {f('walking_speed_mps')} m/s, mean over the run "
+        f"{f('mean_speed_mps')} m/s)",
         f"slip events {f('slip_events', '{}')}, slip distance {f('slip_distance_m')} m; "
         f"QP failures {f('qp_failures', '{}')}",
         f"control tick {f('tick_us_median', '{:.0f}')} us median, "
