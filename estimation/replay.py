@@ -183,7 +183,7 @@ def read_log(
     n = len(data)
     width = len(header)
     values: dict[str, list[float]] = {k: [] for k in index if k != "label"}
-    labels: list[str] | None = [] if "label" in index else None
+    label_values: list[str] = []
     lines = np.empty(n, dtype=np.int64)
     names_shown = {k: (getattr(mapping, k) if columns is None else k) for k in index}
     for j, (line, row) in enumerate(data):
@@ -192,11 +192,11 @@ def read_log(
         lines[j] = line
         for name, col in index.items():
             if name == "label":
-                assert labels is not None
-                labels.append(row[col].strip())
+                label_values.append(row[col].strip())
             else:
                 values[name].append(_parse_float(row[col], spath, line, names_shown[name]))
 
+    labels = label_values if "label" in index else None
     signals: dict[str, npt.NDArray[np.float64]] = {}
     for name, vals in values.items():
         if name == "t":
