@@ -38,6 +38,7 @@ __all__ = [
     "parse_override",
     "setting",
     "to_mapping",
+    "toml_value",
 ]
 
 T = TypeVar("T")
@@ -524,7 +525,8 @@ def load_config(
     return from_mapping(root_cls, merged, sources=sources, fallback_source=fallback)
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
+    """``value`` (bool, int, float, str, or a list of them) as a TOML literal."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
@@ -539,7 +541,7 @@ def _toml_value(value: Any) -> str:
         escaped = value.replace("\\", "\\\\").replace('"', '\\"')
         return f'"{escaped}"'
     if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
 
 
@@ -557,7 +559,7 @@ def dump_toml(data: Mapping[str, Any], header: str = "") -> str:
         if name and (scalars or not table):
             out.append(f"\n[{name}]")
         for k, v in scalars.items():
-            out.append(f"{k} = {_toml_value(v)}")
+            out.append(f"{k} = {toml_value(v)}")
         for k, v in table.items():
             sub = f"{name}.{k}" if name else k
             if isinstance(v, Mapping):
@@ -568,7 +570,7 @@ def dump_toml(data: Mapping[str, Any], header: str = "") -> str:
                     for ik, iv in item.items():
                         if isinstance(iv, Mapping):
                             raise TypeError("nested tables inside arrays of tables are unsupported")
-                        out.append(f"{ik} = {_toml_value(iv)}")
+                        out.append(f"{ik} = {toml_value(iv)}")
 
     emit(data, "")
     return "\n".join(out).lstrip("\n") + "\n"

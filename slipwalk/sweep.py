@@ -42,7 +42,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from slipwalk.config import _toml_value, describe_keys, load_config, parse_override, to_mapping
+from slipwalk.config import describe_keys, load_config, parse_override, to_mapping, toml_value
 from slipwalk.course import apply_mu
 from slipwalk.errors import ConfigError, UserError
 from slipwalk.outputs import prepare_out_dir, write_json
@@ -193,7 +193,7 @@ def parse_grid(text: str) -> GridAxis:
 
 def toml_text(value: Any) -> str:
     """A value as TOML text (what ``--set key=<text>`` reads back as the same value)."""
-    return _toml_value(value)
+    return toml_value(value)
 
 
 def _value_label(value: Any) -> Any:
