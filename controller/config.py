@@ -40,6 +40,13 @@ class QpConfig:
         ge=1,
     )
     warm_start: bool = setting(True, unit="-", doc="warm-start from the previous solution")
+    equality_first: bool = setting(
+        True,
+        unit="-",
+        doc="first solve the QP without its inequalities (a reduced KKT system, exact); keep "
+        "that solution when it satisfies every inequality within eps_abs, else call ProxQP. "
+        "Needs force_weight > 0",
+    )
     backend: Literal["primal_ldlt", "primal_dual_ldlt"] = setting(
         "primal_ldlt",
         unit="-",

@@ -23,6 +23,26 @@ trunk orientation, posture), plus small regularizations of the forces and accele
 Constraints are hard and tasks soft: when a cone cannot carry what a task asks, the cone
 holds and the task gives way.
 
+**Equality first** (``qp.equality_first``, on by default). Most ticks of a walk on a good
+floor have no active inequality, and the optimum is then that of the equality-constrained
+QP. The forces enter the cost only through :math:`w_f \|\tilde f\|^2` and the
+constraints only through the 6 floating-base rows, so they are eliminated in closed form:
+with :math:`A_f = -s J_{c,u}^T` the force columns of those rows and
+:math:`S = A_f A_f^T = s^2 J_{c,u}^T J_{c,u}` (6 x 6, positive definite with three
+non-collinear corners),
+
+.. math::
+    \begin{bmatrix} H_v + w_f M_u^T S^{-1} M_u & J_s^T \\ J_s & 0 \end{bmatrix}
+    \begin{bmatrix} \dot v \\ y_s \end{bmatrix} =
+    \begin{bmatrix} -g_v + w_f M_u^T S^{-1} b_u \\ b_s \end{bmatrix},
+    \qquad \tilde f = s J_{c,u} S^{-1} (M_u \dot v - b_u),
+
+a system of :math:`n_v + 6 n_{feet}` unknowns instead of the full KKT system's
+:math:`n_v + 12 n_{feet} + 6 + 6 n_{feet}`. If that solution satisfies every inequality
+within ``eps_abs`` it is the QP's optimum (convex QP, inactive inequalities) and ProxQP is
+not called; otherwise ProxQP solves the full problem, warm-started from its last solution.
+:attr:`WholeBodyQP.equality_solves` counts the ticks the first path served.
+
 A failed solve never stops the loop: a warm-started solve that fails is retried cold; if that
 fails too, :class:`WholeBodyQP` returns the last good torques for up to
 ``fallback_hold_ticks`` ticks, then gravity compensation with joint damping. Every failure
@@ -39,6 +59,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 import proxsuite
+from scipy.linalg import lapack
 
 from controller.config import ControllerConfig
 from controller.robot_model import FOOT_NAMES, RobotModel
@@ -97,9 +118,11 @@ class QpResult:
         forces: Per stance foot, the 4 corner forces in world axes (N), shape (4, 3).
         ok: The QP was solved (warm or cold); False means a fallback command.
         fallback: "" when solved, else "hold" or "gravity".
-        iterations: ProxQP iterations of the accepted solve.
-        solve_us: Time in ProxQP (us).
+        iterations: ProxQP iterations of the accepted solve (0 on the equality path).
+        solve_us: Time solving: the equality path, and ProxQP when it was called (us).
         assemble_us: Time assembling the QP (us).
+        path: ``"equality"`` (the equality-first solution was the optimum), ``"proxqp"``, or
+            ``""`` on a fallback.
     """
 
     torques: FloatArray
@@ -110,6 +133,7 @@ class QpResult:
     iterations: int
     solve_us: float
     assemble_us: float
+    path: str = ""
 
 
 class _Structure:
@@ -137,6 +161,14 @@ class _Structure:
         self.lo = np.full(n_in, -np.inf)
         self.hi = np.zeros(n_in)
         self.jc = np.zeros((3 * nc, nv))
+        # The reduced KKT system of the equality path (module docstring).
+        n_red = nv + 6 * len(stance)
+        self.kkt = np.zeros((n_red, n_red))
+        self.kkt_rhs = np.zeros(n_red)
+        self.base_rhs = np.zeros((6, nv + 1))  # [M_u, b_u], then S^-1 [M_u, b_u]
+        self.x_equality = np.zeros(n)
+        self.solution = np.zeros(n)  # the last accepted solution (either path)
+        self.has_solution = False
         self.posture_diag = np.zeros(0, dtype=np.intp)
         self.accel_diag = np.zeros(0, dtype=np.intp)
         # Cone rows: for corner i, `facets` facet rows then one unilateral row.
@@ -174,6 +206,7 @@ class WholeBodyQP:
         self.failures = 0
         self.fallback_ticks = 0
         self.solves = 0
+        self.equality_solves = 0
         self._structures: dict[tuple[str, ...], _Structure] = {}
         self._last_torques: FloatArray | None = None
         self._ticks_since_good = 0
@@ -266,10 +299,19 @@ class WholeBodyQP:
         np.subtract(m.torque_limits, h_a, out=hi[r:])
         t1 = time.perf_counter()
 
-        x, iterations, ok = self._solve(st)
+        path = "equality"
+        x_eq = self._equality_optimum(st) if cfg.qp.equality_first else None
+        if x_eq is not None:
+            x, iterations, ok = x_eq, 0, True
+            self.equality_solves += 1
+        else:
+            path = "proxqp"
+            x, iterations, ok = self._solve(st)
         t2 = time.perf_counter()
         self.solves += 1
         if ok:
+            st.solution[:] = x
+            st.has_solution = True
             vdot = x[:nv]
             f = s * x[nv:]
             torques = m.M[jv] @ vdot + h_a - jc[:, jv].T @ f
@@ -278,9 +320,61 @@ class WholeBodyQP:
             self._ticks_since_good = 0
             forces = {foot: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, foot in enumerate(stance)}
             return QpResult(
-                torques, vdot.copy(), forces, True, "", iterations, (t2 - t1) * 1e6, (t1 - t0) * 1e6
+                torques,
+                vdot.copy(),
+                forces,
+                True,
+                "",
+                iterations,
+                (t2 - t1) * 1e6,
+                (t1 - t0) * 1e6,
+                path,
             )
         return self._fallback((t2 - t1) * 1e6, (t1 - t0) * 1e6)
+
+    def _equality_optimum(self, st: _Structure) -> FloatArray | None:
+        """The optimum without the inequalities if it satisfies them all, else None."""
+        cfg = self.config
+        wf = cfg.force_weight
+        if wf <= 0.0:
+            return None
+        nv = self.model.nv
+        s = cfg.qp.force_scale
+        jc_u = st.jc[:, :6]
+        m_u = st.A[:6, :nv]
+        base = st.base_rhs
+        base[:, :nv] = m_u
+        base[:, nv] = st.b[:6]
+        # S^-1 [M_u, b_u] by Cholesky (S = s^2 J_u^T J_u, positive definite).
+        _, base_solved, info = lapack.dposv((s * s) * (jc_u.T @ jc_u), base)
+        if info != 0:
+            return None
+        si_m = base_solved[:, :nv]
+        si_b = base_solved[:, nv]
+        kkt, rhs = st.kkt, st.kkt_rhs
+        np.matmul(m_u.T, si_m, out=kkt[:nv, :nv])
+        kkt[:nv, :nv] *= wf
+        kkt[:nv, :nv] += st.H[:nv, :nv]
+        js = st.A[6:, :nv]
+        kkt[:nv, nv:] = js.T
+        kkt[nv:, :nv] = js
+        np.matmul(m_u.T, si_b, out=rhs[:nv])
+        rhs[:nv] *= wf
+        rhs[:nv] -= st.g[:nv]
+        rhs[nv:] = st.b[6:]
+        _, _, z, info = lapack.dgesv(kkt, rhs)
+        if info != 0:
+            return None
+        x = st.x_equality
+        vdot = z[:nv]
+        x[:nv] = vdot
+        np.matmul(jc_u, si_m @ vdot - si_b, out=x[nv:])
+        x[nv:] *= s
+        cx = st.C @ x
+        tol = cfg.qp.eps_abs
+        if not (np.all(cx <= st.hi + tol) and np.all(cx >= st.lo - tol)):
+            return None  # an inequality is active (or x is not finite): ProxQP's turn
+        return x
 
     def _solve(self, st: _Structure) -> tuple[FloatArray, int, bool]:
         qp_cfg = self.config.qp
@@ -342,4 +436,4 @@ class WholeBodyQP:
             np.clip(torques, -m.torque_limits, m.torque_limits, out=torques)
             kind = "gravity"
         self.fallback_ticks += 1
-        return QpResult(torques, np.zeros(m.nv), {}, False, kind, 0, solve_us, assemble_us)
+        return QpResult(torques, np.zeros(m.nv), {}, False, kind, 0, solve_us, assemble_us, "")

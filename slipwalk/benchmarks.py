@@ -111,6 +111,10 @@ def _median_p99(values: Sequence[float] | FloatArray) -> dict[str, float]:
     return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99))}
 
 
+def _median_or_nan(values: FloatArray) -> float:
+    return float(np.median(values)) if len(values) else math.nan
+
+
 def machine_info() -> dict[str, Any]:
     """Python version, CPU, CPU count and the load averages (1, 5, 15 min) now."""
     try:
@@ -201,7 +205,7 @@ class ExportedQp:
 
     Attributes:
         H, g, A, b, C, lo, hi: The problem.
-        x: Our ProxQP solution of it, as the controller used it.
+        x: Our solution of it (equality path or ProxQP), as the controller used it.
         stance: Feet in contact.
         nv: Number of accelerations (the first ``nv`` entries of ``x``).
     """
@@ -231,7 +235,7 @@ def export_qp(qp: WholeBodyQP, stance: tuple[str, ...]) -> ExportedQp:
     if not isinstance(structures, dict):
         raise BenchError("WholeBodyQP has no _structures: controller/wbc.py changed its layout")
     st = structures.get(stance)
-    if st is None or getattr(st, "qp", None) is None:
+    if st is None or not getattr(st, "has_solution", False):
         raise BenchError(f"no QP solved yet for stance {stance}")
 
     def copy_of(name: str) -> FloatArray:
@@ -246,7 +250,7 @@ def export_qp(qp: WholeBodyQP, stance: tuple[str, ...]) -> ExportedQp:
             C=copy_of("C"),
             lo=copy_of("lo"),
             hi=copy_of("hi"),
-            x=np.array(st.qp.results.x, dtype=np.float64),
+            x=np.array(st.solution, dtype=np.float64),
             stance=stance,
             nv=qp.model.nv,
         )
@@ -291,6 +295,7 @@ class WalkRecord:
         control_us, physics_us: Per tick (us).
         solve_us, assemble_us: Per tick, the QP (us).
         iterations: ProxQP iterations per tick.
+        equality_path: The equality-first solution was the optimum (ProxQP not called).
         n_stance: Feet in the QP's contact set per tick (1 or 2).
         qp_ok: The QP was solved (not a fallback) per tick.
         wall_s: Wall time of the ticks (s).
@@ -306,6 +311,7 @@ class WalkRecord:
     solve_us: FloatArray
     assemble_us: FloatArray
     iterations: npt.NDArray[np.int64]
+    equality_path: npt.NDArray[np.bool_]
     n_stance: npt.NDArray[np.int64]
     qp_ok: npt.NDArray[np.bool_]
     wall_s: float
@@ -368,6 +374,7 @@ def record_walk(
         solve = np.zeros(n)
         assemble = np.zeros(n)
         iterations = np.zeros(n, dtype=np.int64)
+        equality = np.zeros(n, dtype=np.bool_)
         n_stance = np.zeros(n, dtype=np.int64)
         ok = np.zeros(n, dtype=np.bool_)
         snapshots: dict[str, WalkSnapshot] = {}
@@ -385,6 +392,7 @@ def record_walk(
             solve[k] = out.qp.solve_us
             assemble[k] = out.qp.assemble_us
             iterations[k] = out.qp.iterations
+            equality[k] = out.qp.path == "equality"
             n_stance[k] = len(out.stance)
             ok[k] = out.qp.ok
             k += 1
@@ -400,6 +408,7 @@ def record_walk(
             solve_us=solve[:k],
             assemble_us=assemble[:k],
             iterations=iterations[:k],
+            equality_path=equality[:k],
             n_stance=n_stance[:k],
             qp_ok=ok[:k],
             wall_s=wall,
@@ -451,6 +460,11 @@ def bench_controller(record: WalkRecord) -> dict[str, Any]:
         "qp_assemble_us_median_single_support": _median_p99(record.assemble_us[ss])["median"],
         "qp_assemble_us_median_double_support": _median_p99(record.assemble_us[ds])["median"],
         "qp_iterations_median": float(np.median(record.iterations)),
+        "qp_equality_path_share": float(np.mean(record.equality_path)),
+        "qp_solve_us_median_equality_path": _median_or_nan(record.solve_us[record.equality_path]),
+        "qp_solve_us_median_proxqp": _median_or_nan(
+            record.solve_us[record.qp_ok & ~record.equality_path]
+        ),
         "qp_fallback_ticks": int(np.count_nonzero(~record.qp_ok)),
         "share_of_1khz_budget": (control_med + physics_med) / BUDGET_US,
         "wall_s": record.wall_s,

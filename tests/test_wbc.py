@@ -229,3 +229,54 @@ def test_hessian_carries_the_posture_and_regularization(standing: RobotModel) ->
         np.fill_diagonal(without[nv:, nv:], 0.0)
         assert np.linalg.eigvalsh(without[:nv, :nv]).min() > -1e-9  # tasks alone: PSD
         assert np.linalg.eigvalsh(H).min() >= 0.9 * min(reg, cfg.force_weight)
+
+
+@pytest.mark.parametrize("stance", [("left", "right"), ("left",), ("right",)])
+def test_equality_path_is_the_qp_optimum(standing: RobotModel, stance: tuple[str, ...]) -> None:
+    """Where no inequality is active, the equality-first solution (forces eliminated in
+    closed form) is the optimum ProxQP finds on the full problem, solved tightly."""
+    m = standing
+    base = ControllerConfig()
+    fast = WholeBodyQP(m, base)
+    tight = replace(base.qp, equality_first=False, eps_abs=1e-10, max_iter=500, max_iter_in=200)
+    reference = WholeBodyQP(m, replace(base, qp=tight))
+    rng = np.random.default_rng(3)
+    # Ask for the CoM acceleration that puts the ZMP under the middle of the support (the
+    # LIPM's c'' = g / z (c - p)), so the corners are loaded and the cones have reserve.
+    middle = np.mean([m.frames[f].position_in_world for f in stance], axis=0)
+    lipm = G / m.com[2] * (m.com - middle)
+    lipm[2] = 0.0
+    served = 0
+    for _ in range(8):
+        t = tasks(m, stance=stance, com_acc=lipm + rng.normal(0.0, 0.1, 3))
+        t.posture_acceleration = rng.normal(0.0, 2.0, m.n_joints)
+        t.trunk_angular_acceleration = rng.normal(0.0, 0.5, 3)
+        r = fast.solve(t)
+        ref = reference.solve(t)
+        assert r.ok and ref.ok and ref.path == "proxqp"
+        if r.path != "equality":
+            continue
+        served += 1
+        np.testing.assert_allclose(r.accelerations, ref.accelerations, atol=1e-6)
+        for foot in stance:
+            np.testing.assert_allclose(r.forces[foot], ref.forces[foot], atol=1e-5)
+        np.testing.assert_allclose(r.torques, ref.torques, atol=1e-5)
+    assert served >= 4  # mild requests leave the inequalities inactive
+    assert fast.equality_solves == served
+
+
+def test_active_inequalities_go_to_proxqp(standing: RobotModel) -> None:
+    """A request beyond the cone: the equality solution violates it, ProxQP solves."""
+    m = standing
+    qp = WholeBodyQP(m, ControllerConfig())
+    r = qp.solve(tasks(m, mu=0.1, com_acc=(3.0, 0.0, 0.0)))
+    assert r.ok and r.path == "proxqp" and r.iterations > 0
+    assert qp.equality_solves == 0
+    assert_cones(r, 0.1, ControllerConfig().cone_facets)
+
+
+def test_equality_path_needs_a_force_regularization(standing: RobotModel) -> None:
+    m = standing
+    qp = WholeBodyQP(m, ControllerConfig(force_weight=0.0))
+    r = qp.solve(tasks(m))
+    assert r.ok and r.path == "proxqp"

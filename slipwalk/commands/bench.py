@@ -90,6 +90,11 @@ def _controller(c: dict[str, Any]) -> list[str]:
         f"{_num(c['qp_iterations_median'])}; fallback ticks {c['qp_fallback_ticks']}"
     )
     lines.append(
+        f"  equality path {_num(100 * c['qp_equality_path_share'], '{:.0f}')} % of the ticks,"
+        f" median {_num(c['qp_solve_us_median_equality_path'])} us;"
+        f" ProxQP ticks median {_num(c['qp_solve_us_median_proxqp'])} us"
+    )
+    lines.append(
         f"  real-time factor {_num(c['real_time_factor'], '{:.2f}')} "
         f"({c['walk_s']:g} s simulated in {_num(c['wall_s'], '{:.2f}')} s); "
         f"{_num(100 * c['share_of_1khz_budget'], '{:.0f}')} % of the 1 kHz budget"
@@ -98,7 +103,7 @@ def _controller(c: dict[str, Any]) -> list[str]:
 
 
 def _qp(q: dict[str, Any]) -> list[str]:
-    lines = ["qp: our QP through qpsolvers (cold calls; |dx| vs our ProxQP solution)"]
+    lines = ["qp: our QP through qpsolvers (cold calls; |dx| vs our solution)"]
     header = f"  {'solver':<10}"
     for key, short in SNAPSHOTS:
         entry = q.get(key, {})
