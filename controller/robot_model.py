@@ -147,7 +147,18 @@ class RobotModel:
             for key in frames
         }
         self._zero_v = np.zeros(nv)
-        self._skew = np.zeros((12, 3))
+        # Skew matrices [r_i]x of the 4 corners in the foot frame, stacked (12, 3): for the
+        # world offsets R r_i, [R r_i]x = R [r_i]x R^T.
+        c = self.corners_in_foot
+        self._corner_skew = np.zeros((12, 3))
+        self._corner_skew[0::3, 1] = -c[:, 2]
+        self._corner_skew[0::3, 2] = c[:, 1]
+        self._corner_skew[1::3, 0] = c[:, 2]
+        self._corner_skew[1::3, 2] = -c[:, 0]
+        self._corner_skew[2::3, 0] = -c[:, 1]
+        self._corner_skew[2::3, 1] = c[:, 0]
+        self._jw_local = np.zeros((3, nv))
+        self._skew_jw = np.zeros((12, nv))
         self._corner_jac = {key: np.zeros((12, nv)) for key in FOOT_NAMES}
         self._lower = np.tril_indices(nv, -1)
         self.q = pin.neutral(self.model)
@@ -234,19 +245,24 @@ class RobotModel:
         """
         terms = self.frames[foot]
         offsets = self.corners_in_foot @ terms.rotation_to_world.T  # (4, 3) in world axes
-        # Stacked skew matrices [r]x of the 4 offsets, (12, 3): out = J_v (x4) - [r]x J_w.
-        skew = self._skew
-        rx, ry, rz = offsets[:, 0], offsets[:, 1], offsets[:, 2]
-        skew[0::3, 1] = -rz
-        skew[0::3, 2] = ry
-        skew[1::3, 0] = rz
-        skew[1::3, 2] = -rx
-        skew[2::3, 0] = -ry
-        skew[2::3, 1] = rx
-        out = self._corner_jac[foot]
-        out.reshape(4, 3, self.nv)[:] = terms.jacobian[:3]
-        out -= skew @ terms.jacobian[3:]
+        out = self.corner_jacobian_into(foot, self._corner_jac[foot])
         return terms.position_in_world + offsets, out
+
+    def corner_jacobian_into(self, foot: str, out: FloatArray) -> FloatArray:
+        """The corners' linear Jacobians (12, nv) of :meth:`corner_jacobians`, into ``out``.
+
+        With the foot's rotation R and its corners r_i in the foot frame,
+        ``[R r_i]x J_w = R [r_i]x (R^T J_w)``: three products for the four corners.
+        """
+        terms = self.frames[foot]
+        rot = terms.rotation_to_world
+        jac = terms.jacobian
+        np.matmul(rot.T, jac[3:], out=self._jw_local)
+        np.matmul(self._corner_skew, self._jw_local, out=self._skew_jw)
+        out3 = out.reshape(4, 3, self.nv)
+        np.matmul(rot, self._skew_jw.reshape(4, 3, self.nv), out=out3)
+        np.subtract(jac[:3], out3, out=out3)
+        return out
 
     def gravity_torques(self) -> FloatArray:
         """Generalized gravity at the last updated q, joint rows, controller joint order."""

@@ -38,9 +38,12 @@ non-collinear corners),
     \qquad \tilde f = s J_{c,u} S^{-1} (M_u \dot v - b_u),
 
 a system of :math:`n_v + 6 n_{feet}` unknowns instead of the full KKT system's
-:math:`n_v + 12 n_{feet} + 6 + 6 n_{feet}`. If that solution satisfies every inequality
-within ``eps_abs`` it is the QP's optimum (convex QP, inactive inequalities) and ProxQP is
-not called; otherwise ProxQP solves the full problem, warm-started from its last solution.
+:math:`n_v + 12 n_{feet} + 6 + 6 n_{feet}`. The inequalities are then checked in physical
+form (each corner's facets and unilateral bound on its force, the torque limits on
+:math:`\tau`): if all hold within ``eps_abs``, that solution is the QP's optimum (a convex
+QP whose inequalities are inactive) and ProxQP is not called; otherwise the rows only
+ProxQP reads (the force columns of the base rows, the inequality matrix) are assembled and
+ProxQP solves the full problem, warm-started from its last solution.
 :attr:`WholeBodyQP.equality_solves` counts the ticks the first path served.
 
 A failed solve never stops the loop: a warm-started solve that fails is retried cold; if that
@@ -167,6 +170,15 @@ class _Structure:
         self.kkt_rhs = np.zeros(n_red)
         self.base_rhs = np.zeros((6, nv + 1))  # [M_u, b_u], then S^-1 [M_u, b_u]
         self.x_equality = np.zeros(n)
+        self.base_coupling = np.zeros((nv, nv + 1))
+        self.mu = np.zeros(len(stance))  # per foot, this solve's friction coefficient
+        self.corner_cone_offset = np.zeros(nc)  # mu cos(pi/N) of each corner's foot
+        theta = 2.0 * np.pi * np.arange(facets) / facets
+        self.facet_normals = np.vstack([np.cos(theta), np.sin(theta)])  # (2, N)
+        self.full_problem = False  # the ProxQP-only rows hold this solve's values
+        # The stacked tasks of the cost: CoM (3), trunk (3), up to two swing feet (6 each).
+        self.task_jacobian = np.zeros((18, nv))
+        self.task_target = np.zeros(18)
         self.solution = np.zeros(n)  # the last accepted solution (either path)
         self.has_solution = False
         self.posture_diag = np.zeros(0, dtype=np.intp)
@@ -212,6 +224,7 @@ class WholeBodyQP:
         self._ticks_since_good = 0
         self._last_warning = -math.inf
         self._cone_factor = math.cos(math.pi / config.cone_facets)
+        self._sqrt_weights = np.sqrt([config.com.weight, config.trunk.weight, config.swing.weight])
 
     def _structure(self, stance: tuple[str, ...]) -> _Structure:
         st = self._structures.get(stance)
@@ -223,6 +236,7 @@ class WholeBodyQP:
             st.lo[st.unilateral_rows] = cfg.min_corner_force
             # Flat indices of the diagonal entries of H for the joints and for all of v-dot.
             joints = m.joint_v_index
+            st.H.reshape(-1)[m.nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
             st.posture_diag = joints * (st.n + 1)
             st.accel_diag = np.arange(m.nv) * (st.n + 1)
             self._posture_diag, self._accel_diag = st.posture_diag, st.accel_diag
@@ -237,144 +251,187 @@ class WholeBodyQP:
         if not stance:
             raise ValueError("the QP needs at least one stance foot")
         st = self._structure(stance)
+        for k, foot in enumerate(stance):
+            mu = float(tasks.mu[foot])
+            if not math.isfinite(mu) or mu < 0.0:
+                raise ValueError(f"friction coefficient of the {foot} foot must be >= 0, got {mu}")
+            st.mu[k] = mu
+            st.corner_cone_offset[4 * k : 4 * k + 4] = mu * self._cone_factor
         nv = m.nv
-        s = cfg.qp.force_scale
         jv = m.joint_v_select  # controller joints -> velocity indices (a slice if contiguous)
         jc = st.jc
         for k, foot in enumerate(stance):
-            jc[12 * k : 12 * (k + 1)] = m.corner_jacobians(foot)[1]
+            m.corner_jacobian_into(foot, jc[12 * k : 12 * (k + 1)])
 
         # --- cost ---------------------------------------------------------------------------
+        # Sum of w |J a - (acc - drift)|^2 over the tasks: one stacked, sqrt-weighted Jacobian
+        # (CoM, trunk orientation, swing feet), H = Jw^T Jw, g = -Jw^T rw.
         H, g = st.H, st.g
         Hv = H[:nv, :nv]
         gv = g[:nv]
+        jw, rw = st.task_jacobian, st.task_target
         trunk = m.frames["trunk"]
-        jt = trunk.jacobian[3:]
-        jcom = m.com_jacobian
-        w = cfg.com.weight
-        np.matmul(jcom.T, jcom, out=Hv)
-        Hv *= w
-        np.matmul(jcom.T, tasks.com_acceleration - m.com_drift, out=gv)
-        gv *= -w
-        w = cfg.trunk.weight
-        Hv += (w * jt.T) @ jt
-        gv -= (w * jt.T) @ (tasks.trunk_angular_acceleration - trunk.drift[3:])
-        w = cfg.swing.weight
+        sw = self._sqrt_weights
+        np.multiply(m.com_jacobian, sw[0], out=jw[0:3])
+        np.subtract(tasks.com_acceleration, m.com_drift, out=rw[0:3])
+        rw[0:3] *= sw[0]
+        np.multiply(trunk.jacobian[3:], sw[1], out=jw[3:6])
+        np.subtract(tasks.trunk_angular_acceleration, trunk.drift[3:], out=rw[3:6])
+        rw[3:6] *= sw[1]
+        rows = 6
         for foot, acc in tasks.swing_acceleration.items():
             if foot not in stance:
                 terms = m.frames[foot]
-                Hv += (w * terms.jacobian.T) @ terms.jacobian
-                gv -= (w * terms.jacobian.T) @ (acc - terms.drift)
-        # Posture: joint accelerations; a small regularization of every acceleration.
+                np.multiply(terms.jacobian, sw[2], out=jw[rows : rows + 6])
+                np.subtract(acc, terms.drift, out=rw[rows : rows + 6])
+                rw[rows : rows + 6] *= sw[2]
+                rows += 6
+        np.matmul(jw[:rows].T, jw[:rows], out=Hv)
+        np.matmul(jw[:rows].T, rw[:rows], out=gv)
+        np.negative(gv, out=gv)
+        # Posture: joint accelerations; a small regularization of every acceleration. (The
+        # force regularization, H's lower-right diagonal, is constant: set with the
+        # structure.) H is C-contiguous, so its flat view writes through; Hv is not.
         w = cfg.posture.weight
-        # (H is C-contiguous, so its flat view writes through; Hv, a block of it, is not.)
         H.reshape(-1)[self._posture_diag] += w
         H.reshape(-1)[self._accel_diag] += cfg.acceleration_weight
         gv[jv] -= w * tasks.posture_acceleration
-        H.reshape(-1)[nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
 
-        # --- equalities: floating-base dynamics, stance feet at rest ------------------------
+        # --- equalities: floating-base dynamics (acceleration columns), stance feet at rest --
         A, b = st.A, st.b
         A[:6, :nv] = m.M[:6]
-        np.multiply(jc[:, :6].T, -s, out=A[:6, nv:])
         np.negative(m.h[:6], out=b[:6])
         damping = cfg.stance_damping
         for k, foot in enumerate(stance):
             terms = m.frames[foot]
             A[6 + 6 * k : 12 + 6 * k, :nv] = terms.jacobian
             b[6 + 6 * k : 12 + 6 * k] = -damping * terms.velocity - terms.drift
+        st.full_problem = False
+        t1 = time.perf_counter()
 
-        # --- inequalities: cones (mu per foot), torque limits -------------------------------
+        equality = self._equality_optimum(st) if cfg.qp.equality_first else None
+        t2 = time.perf_counter()
+        if equality is not None:
+            x, torques = equality
+            path, iterations, ok = "equality", 0, True
+            self.equality_solves += 1
+            t3 = t2
+        else:
+            path = "proxqp"
+            self._assemble_proxqp_rows(st)
+            t3 = time.perf_counter()
+            x, iterations, ok = self._solve(st)
+        t4 = time.perf_counter()
+        self.solves += 1
+        solve_us = ((t2 - t1) + (t4 - t3)) * 1e6
+        assemble_us = ((t1 - t0) + (t3 - t2)) * 1e6
+        if not ok:
+            return self._fallback(solve_us, assemble_us)
+        st.solution[:] = x
+        st.has_solution = True
+        vdot = x[:nv]
+        f = cfg.qp.force_scale * x[nv:]
+        if equality is None:
+            torques = self._torques(st, vdot, f)
+            np.clip(torques, -m.torque_limits, m.torque_limits, out=torques)
+        self._last_torques = torques
+        self._ticks_since_good = 0
+        forces = {foot: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, foot in enumerate(stance)}
+        return QpResult(
+            torques, vdot.copy(), forces, True, "", iterations, solve_us, assemble_us, path
+        )
+
+    def _torques(self, st: _Structure, vdot: FloatArray, f: FloatArray) -> FloatArray:
+        """tau = M_a vdot + h_a - J_a^T f (controller joint order, N m), a new array."""
+        m = self.model
+        jv = m.joint_v_select
+        torques: FloatArray = m.M[jv] @ vdot
+        torques += m.h[jv]
+        torques -= st.jc[:, jv].T @ f
+        return torques
+
+    def _assemble_proxqp_rows(self, st: _Structure) -> None:
+        """The parts of the QP only ProxQP reads: the force columns of the base rows, and
+        the inequality rows (cones with this solve's mu, torque limits)."""
+        m, cfg = self.model, self.config
+        nv = m.nv
+        s = cfg.qp.force_scale
+        jv = m.joint_v_select
+        jc = st.jc
+        np.multiply(jc[:, :6].T, -s, out=st.A[:6, nv:])
         C, lo, hi = st.C, st.lo, st.hi
-        for k, foot in enumerate(stance):
-            mu = float(tasks.mu[foot])
-            if not math.isfinite(mu) or mu < 0.0:
-                raise ValueError(f"friction coefficient of the {foot} foot must be >= 0, got {mu}")
-            C[st.mu_rows[k], st.mu_col[k]] = -mu * self._cone_factor * s
+        for k in range(len(st.stance)):
+            C[st.mu_rows[k], st.mu_col[k]] = -st.mu[k] * self._cone_factor * s
         r = st.n_cone
         C[r:, :nv] = m.M[jv]
         np.multiply(jc[:, jv].T, -s, out=C[r:, nv:])
         h_a = m.h[jv]
         np.subtract(-m.torque_limits, h_a, out=lo[r:])
         np.subtract(m.torque_limits, h_a, out=hi[r:])
-        t1 = time.perf_counter()
+        st.full_problem = True
 
-        path = "equality"
-        x_eq = self._equality_optimum(st) if cfg.qp.equality_first else None
-        if x_eq is not None:
-            x, iterations, ok = x_eq, 0, True
-            self.equality_solves += 1
-        else:
-            path = "proxqp"
-            x, iterations, ok = self._solve(st)
-        t2 = time.perf_counter()
-        self.solves += 1
-        if ok:
-            st.solution[:] = x
-            st.has_solution = True
-            vdot = x[:nv]
-            f = s * x[nv:]
-            torques = m.M[jv] @ vdot + h_a - jc[:, jv].T @ f
-            np.clip(torques, -m.torque_limits, m.torque_limits, out=torques)
-            self._last_torques = torques
-            self._ticks_since_good = 0
-            forces = {foot: f[12 * k : 12 * (k + 1)].reshape(4, 3) for k, foot in enumerate(stance)}
-            return QpResult(
-                torques,
-                vdot.copy(),
-                forces,
-                True,
-                "",
-                iterations,
-                (t2 - t1) * 1e6,
-                (t1 - t0) * 1e6,
-                path,
-            )
-        return self._fallback((t2 - t1) * 1e6, (t1 - t0) * 1e6)
+    def complete_problem(self, stance: tuple[str, ...]) -> None:
+        """Write every row of the last solve's QP for ``stance`` (the equality path leaves
+        ProxQP's rows unwritten), for a benchmark to export; the model must not have moved."""
+        st = self._structures.get(stance)
+        if st is None:
+            raise ValueError(f"no QP was assembled for stance {stance}")
+        if not st.full_problem:
+            self._assemble_proxqp_rows(st)
 
-    def _equality_optimum(self, st: _Structure) -> FloatArray | None:
-        """The optimum without the inequalities if it satisfies them all, else None."""
+    def _equality_optimum(self, st: _Structure) -> tuple[FloatArray, FloatArray] | None:
+        """The optimum without the inequalities and its torques, if it satisfies every
+        inequality (checked in physical form), else None."""
         cfg = self.config
         wf = cfg.force_weight
         if wf <= 0.0:
             return None
-        nv = self.model.nv
+        m = self.model
+        nv = m.nv
         s = cfg.qp.force_scale
         jc_u = st.jc[:, :6]
         m_u = st.A[:6, :nv]
         base = st.base_rhs
         base[:, :nv] = m_u
         base[:, nv] = st.b[:6]
-        # S^-1 [M_u, b_u] by Cholesky (S = s^2 J_u^T J_u, positive definite).
-        _, base_solved, info = lapack.dposv((s * s) * (jc_u.T @ jc_u), base)
+        # T = (J_u^T J_u)^-1 [M_u, b_u] by Cholesky (J_u^T J_u = S / s^2 is positive
+        # definite), so S^-1 [M_u, b_u] = T / s^2.
+        _, t, info = lapack.dposv(jc_u.T @ jc_u, base)
         if info != 0:
             return None
-        si_m = base_solved[:, :nv]
-        si_b = base_solved[:, nv]
         kkt, rhs = st.kkt, st.kkt_rhs
-        np.matmul(m_u.T, si_m, out=kkt[:nv, :nv])
-        kkt[:nv, :nv] *= wf
-        kkt[:nv, :nv] += st.H[:nv, :nv]
+        coupling = st.base_coupling
+        np.matmul(m_u.T, t, out=coupling)  # w_f M_u^T S^-1 [M_u, b_u] after the scaling
+        coupling *= wf / (s * s)
+        np.add(st.H[:nv, :nv], coupling[:, :nv], out=kkt[:nv, :nv])
         js = st.A[6:, :nv]
         kkt[:nv, nv:] = js.T
         kkt[nv:, :nv] = js
-        np.matmul(m_u.T, si_b, out=rhs[:nv])
-        rhs[:nv] *= wf
-        rhs[:nv] -= st.g[:nv]
+        np.subtract(coupling[:, nv], st.g[:nv], out=rhs[:nv])
         rhs[nv:] = st.b[6:]
         _, _, z, info = lapack.dgesv(kkt, rhs)
         if info != 0:
             return None
-        x = st.x_equality
         vdot = z[:nv]
+        # The corner forces (N): f = s f~ = s^2 J_u S^-1 (M_u vdot - b_u) = J_u T [vdot; -1].
+        f = jc_u @ (t[:, :nv] @ vdot - t[:, nv])
+        x = st.x_equality
         x[:nv] = vdot
-        np.matmul(jc_u, si_m @ vdot - si_b, out=x[nv:])
-        x[nv:] *= s
-        cx = st.C @ x
+        np.divide(f, s, out=x[nv:])
+        # The inequalities, as the forces and torques they bound (the same rows ProxQP would
+        # get, in N and N m): each corner's facets and unilateral bound, the torque limits.
         tol = cfg.qp.eps_abs
-        if not (np.all(cx <= st.hi + tol) and np.all(cx >= st.lo - tol)):
+        forces = f.reshape(-1, 3)
+        torques = self._torques(st, vdot, f)
+        facets = forces[:, :2] @ st.facet_normals
+        facets -= st.corner_cone_offset[:, None] * forces[:, 2:3]
+        if not (
+            np.all(facets <= tol)
+            and np.all(forces[:, 2] >= cfg.min_corner_force - tol)
+            and np.all(np.abs(torques) <= m.torque_limits + tol)
+        ):
             return None  # an inequality is active (or x is not finite): ProxQP's turn
-        return x
+        return x, torques
 
     def _solve(self, st: _Structure) -> tuple[FloatArray, int, bool]:
         qp_cfg = self.config.qp

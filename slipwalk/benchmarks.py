@@ -238,6 +238,11 @@ def export_qp(qp: WholeBodyQP, stance: tuple[str, ...]) -> ExportedQp:
     if st is None or not getattr(st, "has_solution", False):
         raise BenchError(f"no QP solved yet for stance {stance}")
 
+    try:
+        qp.complete_problem(stance)  # the equality path leaves ProxQP's rows unwritten
+    except (AttributeError, ValueError) as exc:
+        raise BenchError(f"cannot complete the QP of stance {stance}: {exc}") from None
+
     def copy_of(name: str) -> FloatArray:
         return np.array(getattr(st, name), dtype=np.float64)
 
