@@ -81,7 +81,7 @@ FloatArray = npt.NDArray[np.float64]
 BUDGET_US = 1000.0
 #: Our QP should be no slower than this many times placo's DynamicsSolver.
 PLACO_RATIO_TARGET = 1.5
-SUITES = ("estimator", "controller", "qp", "placo")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force")
 WALK_SECONDS = 4.0  # s of the default walk (3 steps of the straight gait)
 QUICK_WALK_SECONDS = 2.0  # s: the first step and the double support after it
 QUICK_WPG_STEPS = 4  # steps of the placo WalkPatternGenerator comparison in --quick
@@ -769,6 +769,18 @@ def run_bench(
             )
         except Exception as exc:
             results["estimator"] = _error(exc)
+    if "contact_force" in suites:
+        from slipwalk.bench_contact_force import CONTACT_FORCE_SECONDS, bench_contact_force
+
+        with tempfile.TemporaryDirectory(prefix="slipwalk-bench-") as tmp:
+            try:
+                results["contact_force"] = bench_contact_force(
+                    settings,
+                    Path(tmp),
+                    seconds=QUICK_WALK_SECONDS if quick else CONTACT_FORCE_SECONDS,
+                )
+            except Exception as exc:
+                results["contact_force"] = _error(exc)
     walk_suites = [s for s in ("controller", "qp", "placo") if s in suites]
     if not walk_suites:
         return results

@@ -166,3 +166,25 @@ def test_quick_full_bench_reports_every_suite(tmp_path: Path) -> None:
     wpg = data["placo"]["walk_pattern"]
     assert "error" not in wpg, wpg
     assert wpg["com_max_difference_m"] < 0.1
+
+
+def test_quick_contact_force_suite_reports_the_errors(tmp_path: Path) -> None:
+    out = tmp_path / "bench"
+    status = main(
+        [
+            "bench",
+            "--config",
+            str(SCENARIO),
+            "--only",
+            "contact_force",
+            "--quick",
+            "--out",
+            str(out),
+        ]
+    )
+    assert status == 0
+    c = json.loads((out / "bench.json").read_text())["contact_force"]
+    assert "error" not in c, c
+    # On the true state the method is the model's own: a small share of the weight.
+    assert max(c["net_force_error_true_state"]["median_xyz_n"]) < 0.02 * c["weight_n"]
+    assert c["update_us_median_from_controller_terms"] > 0.0

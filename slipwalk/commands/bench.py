@@ -4,7 +4,8 @@ and printed as a table.
 Suites (``--only``, comma-separated): ``estimator`` (slip predictor), ``controller`` (a walk
 of the scenario: control tick, physics step, QP, real-time factor), ``qp`` (our QP through
 every installed qpsolvers backend), ``placo`` (placo's DynamicsSolver and
-WalkPatternGenerator on the same robot, states and footsteps). See
+WalkPatternGenerator on the same robot, states and footsteps), ``contact_force`` (the
+paper's contact forces from the dynamic model, section 4.3, against the simulator's). See
 :mod:`slipwalk.benchmarks`. ``--quick`` runs a shorter walk and fewer repeats.
 """
 
@@ -22,7 +23,7 @@ __all__ = ["add_parser", "format_report", "run"]
 
 # The same names as slipwalk.benchmarks.SUITES (not imported here: that module loads the
 # simulator and the solvers, which the parser must not).
-SUITES = ("estimator", "controller", "qp", "placo")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force")
 SNAPSHOTS = (("single_support", "SS"), ("double_support", "DS"))
 
 
@@ -215,6 +216,34 @@ def _wpg(w: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _contact_force(c: dict[str, Any]) -> list[str]:
+    def xyz(v: list[float]) -> str:
+        return " / ".join(_num(x, "{:.2f}") for x in v)
+
+    lines = [
+        f"contact_force: section 4.3 on a {c['walk_s']:g} s walk, filter lambda "
+        f"{c['cutoff_rad_s']:g} rad/s, robot weight {_num(c['weight_n'], '{:.0f}')} N",
+        f"  |error| x / y / z (N){'':26}median                     p99",
+    ]
+    for label, key in (
+        ("net force, true state", "net_force_error_true_state"),
+        ("net force, estimated state", "net_force_error_estimated_state"),
+        ("single-support foot, true state", "single_support_foot_error_true_state"),
+        ("single-support foot, estimated state", "single_support_foot_error_estimated_state"),
+    ):
+        lines.append(
+            f"  {label:<38} {xyz(c[key]['median_xyz_n']):>22}  {xyz(c[key]['p99_xyz_n']):>22}"
+        )
+    lines.append(
+        "  single-support true tangential force median "
+        f"{_num(c['single_support_true_tangential_force_median_n'], '{:.1f}')} N; update "
+        f"{_num(c['update_us_median_from_q_v'], '{:.0f}')} us from (q, v), "
+        f"{_num(c['update_us_median_from_controller_terms'], '{:.0f}')} us from the "
+        "controller's terms"
+    )
+    return lines
+
+
 def format_report(results: dict[str, Any]) -> str:
     """The table that ``slipwalk bench`` prints for ``results`` (see :func:`run_bench`)."""
     m = results.get("machine", {})
@@ -229,6 +258,7 @@ def format_report(results: dict[str, Any]) -> str:
         ("controller", _controller),
         ("qp", _qp),
         ("placo", _placo),
+        ("contact_force", _contact_force),
     ):
         if suite not in results:
             continue
