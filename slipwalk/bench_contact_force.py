@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.robot_model import FOOT_NAMES
 from estimation.contact_force_model import ContactForceModel
 from estimation.filtered_dynamics import FirstOrderFilter
 from slipwalk.settings import Settings
@@ -46,18 +46,12 @@ def bench_contact_force(
     settings: Settings, urdf_dir: Path, seconds: float = CONTACT_FORCE_SECONDS
 ) -> dict[str, Any]:
     """Walk ``seconds`` of the scenario and compare the model's contact forces with the truth."""
-    from slipwalk.closed_loop import ClosedLoop
+    from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
 
     loop = ClosedLoop(settings, urdf_dir=urdf_dir)
     try:
         d = loop.description
-        model = RobotModel(
-            str(d.urdf_path),
-            d.joint_names,
-            sole_length=d.sole_size[0],
-            sole_width=d.sole_size[1],
-            torque_limits=d.torque_limits,
-        )
+        model = robot_model_of(d)
         dt = settings.gait.dt_control
         from_truth = ContactForceModel(model.model, dt, CONTACT_FORCE_CUTOFF)
         from_estimate = ContactForceModel(model.model, dt, CONTACT_FORCE_CUTOFF)
@@ -70,14 +64,7 @@ def bench_contact_force(
         n = max(1, round(seconds / dt))
         settle = round(SETTLE_SECONDS / dt)
         for k in range(n):
-            q, v = model.pack_state(
-                truth.base_position_in_world,
-                truth.base_orientation_in_world,
-                truth.base_linear_velocity_in_world,
-                truth.base_angular_velocity_in_world,
-                truth.joint_positions,
-                truth.joint_velocities,
-            )
+            q, v = pack_true_state(model, truth)
             t0 = time.perf_counter()
             f_truth_state = from_truth.update(q, v)
             us_full.append((time.perf_counter() - t0) * 1e6)

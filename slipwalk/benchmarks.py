@@ -44,7 +44,6 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.footsteps import Footstep
-from controller.robot_model import RobotModel
 from controller.walk_pattern import PatternSample
 from controller.walker import Walker, WalkerOutput
 from controller.wbc import WholeBodyQP
@@ -597,15 +596,10 @@ def _placo_dynamics(record: WalkRecord, settings: Settings, repeats: int) -> dic
         compare_dynamics_with_placo,
         reference_tasks,
     )
+    from slipwalk.closed_loop import robot_model_of
 
     d = record.description
-    model = RobotModel(
-        str(d.urdf_path),
-        d.joint_names,
-        sole_length=d.sole_size[0],
-        sole_width=d.sole_size[1],
-        torque_limits=d.torque_limits,
-    )
+    model = robot_model_of(d)
     cfg = settings.controller
     placo_dyn = PlacoDynamics(d.urdf_path, model, cfg)
     out: dict[str, Any] = {}

@@ -28,11 +28,12 @@ from controller.walker import BaseState, Walker, WalkerOutput
 from estimation.attitude import AttitudeEstimator
 from estimation.slip_predictor import FootSlipPredictor
 from sim.readings import GroundTruth, SensorReading
+from sim.robot import RobotDescription
 from sim.world import World
 from slipwalk.errors import UserError
 from slipwalk.settings import Settings
 
-__all__ = ["ClosedLoop", "ControlInputs", "perturb_masses"]
+__all__ = ["ClosedLoop", "ControlInputs", "pack_true_state", "perturb_masses", "robot_model_of"]
 
 logger = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
@@ -74,6 +75,31 @@ def perturb_masses(world: World, relative_std: float, rng: np.random.Generator) 
     return factors
 
 
+def robot_model_of(description: RobotDescription) -> RobotModel:
+    """The controller's rigid-body model of the simulated robot (its nominal URDF)."""
+    d = description
+    return RobotModel(
+        str(d.urdf_path),
+        d.joint_names,
+        sole_length=d.sole_size[0],
+        sole_width=d.sole_size[1],
+        torque_limits=d.torque_limits,
+    )
+
+
+def pack_true_state(model: RobotModel, truth: GroundTruth) -> tuple[FloatArray, FloatArray]:
+    """The simulator's true state as pinocchio's (q, v) in ``model``'s buffers (for
+    cross-checks against ground truth; the controller never sees it)."""
+    return model.pack_state(
+        truth.base_position_in_world,
+        truth.base_orientation_in_world,
+        truth.base_linear_velocity_in_world,
+        truth.base_angular_velocity_in_world,
+        truth.joint_positions,
+        truth.joint_velocities,
+    )
+
+
 class ClosedLoop:
     """A walk in simulation (see the module docstring).
 
@@ -102,13 +128,7 @@ class ClosedLoop:
         else:
             self.mass_factors = np.ones(1)
         self.reading, self.truth = self.world.reset()
-        self.model = RobotModel(
-            str(d.urdf_path),
-            d.joint_names,
-            sole_length=d.sole_size[0],
-            sole_width=d.sole_size[1],
-            torque_limits=d.torque_limits,
-        )
+        self.model = robot_model_of(d)
         self._jq = HoldLastValid(d.n_joints)
         self._jv = HoldLastValid(d.n_joints)
         self._wrench = HoldLastValid((2, 6))

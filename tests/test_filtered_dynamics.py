@@ -10,10 +10,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller.robot_model import FOOT_NAMES, RobotModel
+from controller.robot_model import FOOT_NAMES
 from estimation.contact_force_model import ContactForceModel
 from estimation.filtered_dynamics import FilteredDynamicsForce, FirstOrderFilter
-from slipwalk.closed_loop import ClosedLoop
+from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
 from slipwalk.config import load_config
 from slipwalk.settings import Settings
 
@@ -119,17 +119,6 @@ def test_reset_forgets_the_history() -> None:
 # -- on the simulated robot ------------------------------------------------------------------
 
 
-def _model_of(loop: ClosedLoop) -> RobotModel:
-    d = loop.description
-    return RobotModel(
-        str(d.urdf_path),
-        d.joint_names,
-        sole_length=d.sole_size[0],
-        sole_width=d.sole_size[1],
-        torque_limits=d.torque_limits,
-    )
-
-
 def test_contact_forces_from_the_model_match_the_simulator(tmp_path: Path) -> None:
     """Eqs. 10-13 through Eq. 50 on the walking robot's true state, against the contact
     forces PyBullet applied, filtered alike: the net force, and the stance foot's force
@@ -141,7 +130,7 @@ def test_contact_forces_from_the_model_match_the_simulator(tmp_path: Path) -> No
     )
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
     try:
-        model = _model_of(loop)
+        model = robot_model_of(loop.description)
         dt = settings.gait.dt_control
         estimate = ContactForceModel(model.model, dt, CUTOFF)
         measured = FirstOrderFilter(3, dt, CUTOFF)
@@ -149,14 +138,7 @@ def test_contact_forces_from_the_model_match_the_simulator(tmp_path: Path) -> No
         errors_net, errors_foot_tangential = [], []
         truth = loop.truth
         for k in range(2500):
-            q, v = model.pack_state(
-                truth.base_position_in_world,
-                truth.base_orientation_in_world,
-                truth.base_linear_velocity_in_world,
-                truth.base_angular_velocity_in_world,
-                truth.joint_positions,
-                truth.joint_velocities,
-            )
+            q, v = pack_true_state(model, truth)
             f_model = estimate.update(q, v)
             stance = [
                 foot for foot, ft in zip(FOOT_NAMES, truth.feet, strict=True) if ft.in_contact
