@@ -177,6 +177,7 @@ class ClosedLoop:
             )
             for i in range(2)
         ]
+        self._sole_detector = self.predictors[0].needs_sole_force
         self.mode = s.reactions.mode
         if self.mode != "none":
             self.walker.reactions = SlipReactions(
@@ -220,16 +221,31 @@ class ClosedLoop:
         return estimate
 
     def _predict(self) -> None:
-        """The paper's slip predictor on each foot's ankle F/T and accelerometer.
+        """The paper's slip predictor on each foot's ankle F/T and accelerometer, and with
+        the ``sole_force`` detector (section 4.2) its sole contact-force sensors.
 
         The ankle sensor reports the foot's wrench on the leg; the predictor takes the
-        force applied to the foot (the paper's F_t), so the tangential signs flip.
+        force applied to the foot (the paper's F_t), so the tangential signs flip. The sole
+        sensors report the floor's force on the sole; the paper's friction force
+        F_f = F_t - m_f p'' (Eq. 5) is the opposite of their tangential sum.
         """
         r = self.reading
         for i, p in enumerate(self.predictors):
             w = r.ankle_wrench_in_foot[i]
             a = r.foot_specific_force_in_foot[i]
-            p.update(-w[0], -w[1], w[2], a[0], a[1])
+            if self._sole_detector:
+                sole = r.sole_forces_in_foot[i]
+                p.update(
+                    -w[0],
+                    -w[1],
+                    w[2],
+                    a[0],
+                    a[1],
+                    -float(sole[:, 0].sum()),
+                    -float(sole[:, 1].sum()),
+                )
+            else:
+                p.update(-w[0], -w[1], w[2], a[0], a[1])
             e = self.estimates[FOOT_NAMES[i]]
             e.state = p.state
             e.slip_detected = p.slip_detected

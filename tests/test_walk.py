@@ -174,3 +174,26 @@ def test_side_steps(tmp_path: Path) -> None:
     assert not metrics["fell"]
     target = _final_midpoint(settings, log)
     np.testing.assert_allclose(log["com_position"][-1, :2], target, atol=0.03)
+
+
+@pytest.mark.parametrize("detector", ["accelerometer", "sole_force"])
+def test_the_predictor_gets_its_detector_inputs_in_the_loop(tmp_path: Path, detector: str) -> None:
+    """Each detector of Step 3 is fed in the closed loop: the accelerometer (section 4.1) or
+    the sole contact-force sensors (section 4.2); a stance foot's samples are valid."""
+    settings = load_config(
+        Settings, "configs/scenarios/default.toml", [f"estimator.detector={detector}"]
+    )
+    loop = ClosedLoop(settings, urdf_dir=tmp_path)
+    contact = [0, 0]
+    try:
+        for _ in range(1500):
+            loop.tick()
+            for i, p in enumerate(loop.predictors):
+                contact[i] += p.valid and p.contact
+    finally:
+        loop.close()
+    for i, p in enumerate(loop.predictors):
+        assert p.samples == 1500
+        # Only the sensors' own faults (dropouts, spikes to NaN) may invalidate a sample.
+        assert p.invalid_count < 0.02 * p.samples
+        assert contact[i] > 700  # each foot stands through most of the first 1.5 s
