@@ -16,6 +16,7 @@ __all__ = ["EstimatorConfig", "FrictionPrior", "LogColumns", "LogConfig"]
 Axes = Literal["xy", "norm"]
 Domain = Literal["force", "coefficient"]
 Detector = Literal["accelerometer", "sole_force"]
+ForceSource = Literal["ankle", "dynamic_model"]
 
 
 @config_section
@@ -71,6 +72,21 @@ class EstimatorConfig:
         "accelerometer",
         unit="-",
         doc='slip detector of Step 3: "accelerometer" (sec. 4.1) or "sole_force" (sec. 4.2)',
+    )
+    force_source: ForceSource = setting(
+        "ankle",
+        unit="-",
+        doc='in a walk, where F_t and F_N come from: "ankle", the ankle F/T sensor (sec. 4.1, '
+        '4.2); "dynamic_model", the floating-base model through the filtered dynamic model '
+        "(sec. 4.3, Eqs. 10-13 and 41-50), shared equally by the feet whose sole sensors are "
+        'loaded. A log replay reads the forces from the log and accepts only "ankle"',
+    )
+    model_force_cutoff: float = setting(
+        60.0,
+        unit="rad/s",
+        doc="force_source = dynamic_model: lambda of the filter Z(s) = lambda / (s + lambda) "
+        "(Eq. 41 with K_F = lambda)",
+        gt=0.0,
     )
     contact_threshold: float = setting(
         30.0, unit="N", doc="normal force above which the foot is in contact (Step 2)", gt=0.0

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 import pybullet as pb
 
 from controller.footsteps import Footstep, Side
@@ -26,6 +27,7 @@ from controller.robot_model import FOOT_NAMES, RobotModel
 from controller.state_estimator import BaseStateEstimator, HoldLastValid
 from controller.walker import BaseState, Walker, WalkerOutput
 from estimation.attitude import AttitudeEstimator
+from estimation.contact_force_model import ContactForceModel
 from estimation.slip_predictor import FootSlipPredictor
 from sim.readings import GroundTruth, SensorReading
 from sim.robot import RobotDescription
@@ -178,6 +180,16 @@ class ClosedLoop:
             for i in range(2)
         ]
         self._sole_detector = self.predictors[0].needs_sole_force
+        # Section 4.3: F_t and F_N from the floating-base model instead of the ankle sensor.
+        self._force_model = (
+            ContactForceModel(self.model.model, s.sim.dt_physics, s.estimator.model_force_cutoff)
+            if s.estimator.force_source == "dynamic_model"
+            else None
+        )
+        self._contact_threshold = s.estimator.contact_threshold
+        #: The (2, 6) ankle wrenches the predictors got this tick (foot frame, the foot's
+        #: wrench on the leg): the sensor's, or the model's with force_source = dynamic_model.
+        self.predictor_wrenches = np.zeros((2, 6))
         self.mode = s.reactions.mode
         if self.mode != "none":
             self.walker.reactions = SlipReactions(
@@ -230,8 +242,10 @@ class ClosedLoop:
         F_f = F_t - m_f p'' (Eq. 5) is the opposite of their tangential sum.
         """
         r = self.reading
+        ankle = r.ankle_wrench_in_foot if self._force_model is None else self._model_wrenches()
+        self.predictor_wrenches = ankle
         for i, p in enumerate(self.predictors):
-            w = r.ankle_wrench_in_foot[i]
+            w = ankle[i]
             a = r.foot_specific_force_in_foot[i]
             if self._sole_detector:
                 sole = r.sole_forces_in_foot[i]
@@ -266,6 +280,31 @@ class ClosedLoop:
             else:
                 e.mu_c = min(axis.f_c for axis in p.axes)
                 e.mu_suf = min(axis.f_suf for axis in p.axes)
+
+    def _model_wrenches(self) -> FloatArray:
+        """Section 4.3's stand-in for the ankle sensors: the net contact force of the
+        floating-base model (Eqs. 10-13 through Eq. 50), shared equally by the feet whose sole
+        sensors carry more than the contact threshold (the paper's J-dagger), in each foot's
+        frame and in the ankle sensor's sign convention (the foot's force on the leg).
+
+        It uses the controller's model as the last tick left it (the estimated state and its
+        M, h), one tick old, a delay small against the filter's 1 / lambda.
+        """
+        assert self._force_model is not None
+        m = self.model
+        q = m.q
+        rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
+        net = self._force_model.update_from_terms(rot, m.M[:3], m.h[:3], m.v)
+        sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)
+        loaded = sole_load >= self._contact_threshold
+        out = np.zeros((2, 6))
+        n = int(np.count_nonzero(loaded))
+        for i, foot in enumerate(FOOT_NAMES):
+            if n and loaded[i]:
+                force_in_foot = m.frames[foot].rotation_to_world.T @ (net / n)
+                # The floor's force on the foot = the foot's force on the leg (massless foot).
+                out[i, :3] = force_in_foot
+        return out
 
     def tick(self) -> tuple[SensorReading, GroundTruth, WalkerOutput]:
         """One control tick on the current readings, then one physics step."""

@@ -197,3 +197,47 @@ def test_the_predictor_gets_its_detector_inputs_in_the_loop(tmp_path: Path, dete
         # Only the sensors' own faults (dropouts, spikes to NaN) may invalidate a sample.
         assert p.invalid_count < 0.02 * p.samples
         assert contact[i] > 700  # each foot stands through most of the first 1.5 s
+
+
+def test_section_4_3_forces_from_the_model_stand_in_for_the_ankle_sensor(tmp_path: Path) -> None:
+    """estimator.force_source = dynamic_model: the predictor's forces come from the
+    floating-base model on the estimated state; in single support they match the ankle
+    sensor's reading to a few per cent of the weight."""
+    settings = load_config(
+        Settings, "configs/scenarios/default.toml", ["estimator.force_source=dynamic_model"]
+    )
+    loop = ClosedLoop(settings, urdf_dir=tmp_path)
+    weight = loop.model.mass * loop.model.gravity
+    normal, tangential = [], []
+    try:
+        for k in range(2500):
+            _, truth, _ = loop.tick()
+            loaded = [ft.in_contact for ft in truth.feet]
+            if k > 300 and sum(loaded) == 1:
+                i = loaded.index(True)
+                model = loop.predictor_wrenches[i]
+                sensor = loop.reading.ankle_wrench_in_foot[i]
+                normal.append(abs(model[2] - sensor[2]))
+                tangential.append(float(np.hypot(*(model[:2] - sensor[:2]))))
+    finally:
+        loop.close()
+    assert len(normal) > 300
+    assert np.median(normal) < 0.03 * weight
+    assert np.median(tangential) < 0.03 * weight
+    for p in loop.predictors:
+        assert p.invalid_count < 0.02 * p.samples
+
+
+def test_a_log_replay_refuses_the_model_force_source(tmp_path: Path, capsys) -> None:
+    status = main(
+        [
+            "estimate",
+            "examples/synthetic_foot.csv",
+            "--out",
+            str(tmp_path / "o"),
+            "--set",
+            "estimator.force_source=dynamic_model",
+        ]
+    )
+    assert status == 2
+    assert "force_source" in capsys.readouterr().err

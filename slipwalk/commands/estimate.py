@@ -7,6 +7,7 @@ import logging
 
 from estimation.replay import read_log, summarize, write_estimates_csv
 from estimation.slip_predictor import predict_batch
+from slipwalk.errors import UserError
 from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
 from slipwalk.settings import Settings
 
@@ -37,6 +38,12 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
 
 
 def run(args: argparse.Namespace, settings: Settings) -> int:
+    if settings.estimator.force_source != "ankle":
+        raise UserError(
+            f'estimator.force_source = "{settings.estimator.force_source}" computes the forces '
+            "from the robot's state during a walk; a log replay reads fx, fy, fz from the log: "
+            'allowed here is "ankle"'
+        )
     columns = None
     if args.columns:
         columns = [c for c in args.columns.replace(" ", ",").split(",") if c]
