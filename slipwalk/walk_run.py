@@ -45,8 +45,9 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
         c("physics_us", (), "f4", "us", "wall time of the physics step with the sensor read"),
         c("qp_ok", (), "?", "-", "the whole-body QP was solved"),
         c("qp_fallback", (), "i1", "-", "0 solved, 1 held the last torques, 2 gravity comp."),
-        c("qp_iterations", (), "i2", "1", "ProxQP iterations"),
-        c("qp_solve_us", (), "f4", "us", "time in ProxQP"),
+        c("qp_iterations", (), "i2", "1", "ProxQP iterations (0 on the equality path)"),
+        c("qp_equality_path", (), "?", "-", "the QP's equality-first path solved it (no ProxQP)"),
+        c("qp_solve_us", (), "f4", "us", "time solving (the equality path, then ProxQP if called)"),
         c("phase", (), "i1", "-", "0 double support, 1 single support (plan)"),
         c("stance_count", (), "i1", "1", "feet the controller has on the ground (0-2)"),
         c("step_index", (), "i2", "1", "index of the step being prepared or swung"),
@@ -155,6 +156,7 @@ class _Logger:
         b["qp_ok"][k] = qp.ok
         b["qp_fallback"][k] = _FALLBACK_CODES[qp.fallback]
         b["qp_iterations"][k] = qp.iterations
+        b["qp_equality_path"][k] = qp.path == "equality"
         b["qp_solve_us"][k] = qp.solve_us
         b["phase"][k] = 0 if out.pattern.phase == "double_support" else 1
         b["stance_count"][k] = len(out.stance)
@@ -375,6 +377,10 @@ def walk_metrics(
         "walking_speed_mps": walking_speed,
         "qp_failures": int(qp_failures),
         "qp_solved_share": float(np.mean(log["qp_ok"])) if len(control) else None,
+        # Ticks solved on the equality path (controller.qp.equality_first): no ProxQP call.
+        "qp_equality_path_share": float(np.mean(log["qp_equality_path"]))
+        if len(control) and "qp_equality_path" in log
+        else None,
         "tick_us_median": float(np.median(control)) if len(control) else None,
         "tick_us_p99": float(np.percentile(control, 99)) if len(control) else None,
         "physics_us_median": float(np.median(log["physics_us"])) if len(control) else None,
