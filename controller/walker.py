@@ -242,7 +242,9 @@ class Walker:
         m.update(q, v)
         sample = self.pattern.update(reading.time)
         loads = reading.ankle_wrench_in_foot[:, 2]
-        self._stance = stance = self._contacts(sample, np.nan_to_num(loads, nan=0.0))
+        if not np.isfinite(loads).all():  # (nan_to_num alone costs 15 us a tick)
+            loads = np.nan_to_num(loads, nan=0.0)
+        self._stance = stance = self._contacts(sample, loads)
         self._measured_zmp(reading)
         if self.reactions is not None and estimates is not None:
             mu = self.reactions.update(sample.t, stance, estimates, m.com, m.com_velocity)

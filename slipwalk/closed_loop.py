@@ -295,7 +295,9 @@ class ClosedLoop:
         q = m.q
         rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
         net = self._force_model.update_from_terms(rot, m.M[:3], m.h[:3], m.v)
-        sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)
+        sole_load = self.reading.sole_forces_in_foot[:, :, 2].sum(axis=1)
+        if not np.isfinite(sole_load).all():  # a dropout: count the points that report
+            sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)
         loaded = sole_load >= self._contact_threshold
         out = np.zeros((2, 6))
         n = int(np.count_nonzero(loaded))
