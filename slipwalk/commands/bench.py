@@ -35,8 +35,10 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
         description=(
             "Time the slip predictor, a headless walk (control tick, physics step, QP, "
             "real-time factor), our whole-body QP through every installed qpsolvers backend, "
-            "and compare with placo's DynamicsSolver and WalkPatternGenerator. Without "
-            f"--config, walks {DEFAULT_SCENARIO}. About 20 s on 2 cores; --quick about 5 s."
+            "compare with placo's DynamicsSolver and WalkPatternGenerator, and check the "
+            "paper's contact forces from the dynamic model (section 4.3) against the "
+            f"simulator's. Without --config, walks {DEFAULT_SCENARIO}. About 30 s on 2 cores; "
+            "--quick about 10 s."
         ),
     )
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
