@@ -44,7 +44,8 @@ def print_summary(metrics: dict[str, object], out: str) -> None:
         f"(walking speed {f('walking_speed_mps')} m/s, mean over the run "
         f"{f('mean_speed_mps')} m/s)",
         f"slip events {f('slip_events', '{}')}, slip distance {f('slip_distance_m')} m; "
-        f"QP failures {f('qp_failures', '{}')}",
+        f"QP failures {f('qp_failures', '{}')}, ticks solved without ProxQP "
+        f"{f('qp_equality_path_share', '{:.0%}')}",
         f"control tick {f('tick_us_median', '{:.0f}')} us median, "
         f"{f('tick_us_p99', '{:.0f}')} us p99; real-time factor {f('real_time_factor', '{:.2f}')}",
         f"wrote {out}/log/, {out}/metrics.json, {out}/config.toml",
