@@ -290,11 +290,13 @@ class ClosedLoop:
         It uses the controller's model as the last tick left it (the estimated state and its
         M, h), one tick old, a delay small against the filter's 1 / lambda.
         """
-        assert self._force_model is not None
+        force_model = self._force_model
+        if force_model is None:
+            raise RuntimeError("estimator.force_source is not dynamic_model")
         m = self.model
         q = m.q
         rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
-        net = self._force_model.update_from_terms(rot, m.M[:3], m.h[:3], m.v)
+        net = force_model.update_from_terms(rot, m.M[:3], m.h[:3], m.v)
         sole_load = self.reading.sole_forces_in_foot[:, :, 2].sum(axis=1)
         if not np.isfinite(sole_load).all():  # a dropout: count the points that report
             sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)
