@@ -228,8 +228,6 @@ class WholeBodyQP:
 
     def _structure(self, stance: tuple[str, ...]) -> _Structure:
         st = self._structures.get(stance)
-        if st is not None:
-            self._posture_diag, self._accel_diag = st.posture_diag, st.accel_diag
         if st is None:
             m, cfg = self.model, self.config
             st = _Structure(stance, m.nv, m.n_joints, cfg.cone_facets, cfg.qp.force_scale)
@@ -239,7 +237,6 @@ class WholeBodyQP:
             st.H.reshape(-1)[m.nv * (st.n + 1) :: st.n + 1] = cfg.force_weight
             st.posture_diag = joints * (st.n + 1)
             st.accel_diag = np.arange(m.nv) * (st.n + 1)
-            self._posture_diag, self._accel_diag = st.posture_diag, st.accel_diag
             self._structures[stance] = st
         return st
 
@@ -293,8 +290,8 @@ class WholeBodyQP:
         # force regularization, H's lower-right diagonal, is constant: set with the
         # structure.) H is C-contiguous, so its flat view writes through; Hv is not.
         w = cfg.posture.weight
-        H.reshape(-1)[self._posture_diag] += w
-        H.reshape(-1)[self._accel_diag] += cfg.acceleration_weight
+        H.reshape(-1)[st.posture_diag] += w
+        H.reshape(-1)[st.accel_diag] += cfg.acceleration_weight
         gv[jv] -= w * tasks.posture_acceleration
 
         # --- equalities: floating-base dynamics (acceleration columns), stance feet at rest --

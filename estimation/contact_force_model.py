@@ -73,15 +73,16 @@ class ContactForceModel:
 
     def update_from_terms(
         self,
-        rotation_base_to_world: FloatArray,
+        q: FloatArray,
         inertia_base_rows: FloatArray,
         bias_base_rows: FloatArray,
         v: FloatArray,
     ) -> FloatArray:
-        """One sample from dynamics terms already computed (for example by the controller).
+        """One sample from dynamics terms already computed at (q, v), for example by the
+        controller.
 
         Args:
-            rotation_base_to_world: :math:`A_b` (3, 3).
+            q: Configuration (its base quaternion gives :math:`A_b`).
             inertia_base_rows: :math:`H_F`, the first 3 rows of the full (symmetric) mass
                 matrix, (3, nv).
             bias_base_rows: :math:`b_1`, the first 3 entries of the nonlinear effects (N).
@@ -90,8 +91,9 @@ class ContactForceModel:
         Returns:
             The filtered net contact force in the world (N), a buffer.
         """
-        np.matmul(rotation_base_to_world, inertia_base_rows, out=self._xi)
-        np.matmul(rotation_base_to_world, bias_base_rows, out=self._measured)
+        rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
+        np.matmul(rot, inertia_base_rows, out=self._xi)
+        np.matmul(rot, bias_base_rows, out=self._measured)
         return self.filter.update(self._xi, v, self._measured)
 
     def update(self, q: FloatArray, v: FloatArray) -> FloatArray:
@@ -101,8 +103,7 @@ class ContactForceModel:
         inertia = np.triu(d.M)[:3]
         inertia[:, :3] = np.triu(d.M[:3, :3]) + np.triu(d.M[:3, :3], 1).T
         bias = pin.nonLinearEffects(m, d, q, v)[:3]
-        rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
-        return self.update_from_terms(rot, inertia, bias, v)
+        return self.update_from_terms(q, inertia, bias, v)
 
     def foot_forces(self, stance: Sequence[str]) -> dict[str, FloatArray]:
         """The paper's :math:`J^\\dagger` share of the net force per stance foot (N, world).

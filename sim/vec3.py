@@ -8,7 +8,19 @@ returns them. Tested against NumPy in ``tests/test_sim_sensors.py``.
 
 from __future__ import annotations
 
-__all__ = ["Mat3", "Vec3", "add", "cross", "m_v", "mat_mul", "mat_t", "mt_v", "scale", "sub"]
+__all__ = [
+    "Mat3",
+    "Vec3",
+    "add",
+    "cross",
+    "m_v",
+    "mat_mul",
+    "mat_t",
+    "mt_v",
+    "point_velocity",
+    "scale",
+    "sub",
+]
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[float, float, float, float, float, float, float, float, float]
@@ -35,6 +47,18 @@ def cross(a: Vec3, b: Vec3) -> Vec3:
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
         a[0] * b[1] - a[1] * b[0],
+    )
+
+
+def point_velocity(v: Vec3, w: Vec3, p: Vec3, origin: Vec3) -> Vec3:
+    """Velocity of the point p of a rigid body whose point ``origin`` moves at v and which
+    turns at w: v + w x (p - origin)."""
+    wx, wy, wz = w
+    dx, dy, dz = p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]
+    return (
+        v[0] + (wy * dz - wz * dy),
+        v[1] + (wz * dx - wx * dz),
+        v[2] + (wx * dy - wy * dx),
     )
 
 

@@ -477,33 +477,10 @@ class World:
 
         # Base (the root link's URDF frame; PyBullet's base pose is its inertial frame):
         # R_root = R_com R_local^T, p_root = p_com - R_root p_local, v_root = v + w x r.
-        a = pb.getMatrixFromQuaternion(base_orn)
-        b = self._base_local_rot_t
-        r_root = (
-            a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
-            a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
-            a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
-            a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
-            a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
-            a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
-            a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
-            a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
-            a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
-        )
-        r, (lx, ly, lz) = r_root, self._base_local_pos_t
+        r_root = v3.mat_mul(pb.getMatrixFromQuaternion(base_orn), self._base_local_rot_t)
+        p_root = v3.sub(base_pos, v3.m_v(r_root, self._base_local_pos_t))
         bx, by, bz = base_pos
-        p_root = (
-            bx - (r[0] * lx + r[1] * ly + r[2] * lz),
-            by - (r[3] * lx + r[4] * ly + r[5] * lz),
-            bz - (r[6] * lx + r[7] * ly + r[8] * lz),
-        )
-        wx, wy, wz = base_w
-        dx, dy, dz = p_root[0] - bx, p_root[1] - by, p_root[2] - bz
-        v_root = (
-            base_v[0] + (wy * dz - wz * dy),
-            base_v[1] + (wz * dx - wx * dz),
-            base_v[2] + (wx * dy - wy * dx),
-        )
+        v_root = v3.point_velocity(base_v, base_w, p_root, base_pos)
         # Centre of mass: the masses times the links' CoM positions and velocities, summed in
         # link order.
         mb = self._mass_base
@@ -528,13 +505,7 @@ class World:
         if self._q_imu >= 0:
             p_c, _, _, _, p_i, orn_i, v_c, w_imu = ls[self._q_imu]
             r = pb.getMatrixFromQuaternion(orn_i)
-            wx, wy, wz = w_imu
-            dx, dy, dz = p_i[0] - p_c[0], p_i[1] - p_c[1], p_i[2] - p_c[2]
-            v_imu = (
-                v_c[0] + (wy * dz - wz * dy),
-                v_c[1] + (wz * dx - wx * dz),
-                v_c[2] + (wx * dy - wy * dx),
-            )
+            v_imu = v3.point_velocity(v_c, w_imu, p_i, p_c)
         else:
             r, w_imu, v_imu = r_root, base_w, v_root
         pv = self._prev_imu_velocity
@@ -608,13 +579,7 @@ class World:
                 r[2] * mx + r[5] * my + r[8] * mz,
             )
             # Sole centre: v + w x (p_sole - p_com); its acceleration over the step.
-            wx, wy, wz = w_foot
-            dx, dy, dz = p_sole[0] - p_com[0], p_sole[1] - p_com[1], p_sole[2] - p_com[2]
-            v_sole = (
-                v_com[0] + (wy * dz - wz * dy),
-                v_com[1] + (wz * dx - wx * dz),
-                v_com[2] + (wx * dy - wy * dx),
-            )
+            v_sole = v3.point_velocity(v_com, w_foot, p_sole, p_com)
             pv = self._prev_sole_velocity[i]
             ax = (v_sole[0] - pv[0]) / dt
             ay = (v_sole[1] - pv[1]) / dt

@@ -70,11 +70,8 @@ def bench_contact_force(
             us_full.append((time.perf_counter() - t0) * 1e6)
             # The controller's model holds the estimated state and its M, h of this tick.
             wm = loop.walker.model
-            rot = pin.Quaternion(
-                float(wm.q[6]), float(wm.q[3]), float(wm.q[4]), float(wm.q[5])
-            ).matrix()
             t0 = time.perf_counter()
-            f_estimated_state = from_estimate.update_from_terms(rot, wm.M[:3], wm.h[:3], wm.v)
+            f_estimated_state = from_estimate.update_from_terms(wm.q, wm.M[:3], wm.h[:3], wm.v)
             us_terms.append((time.perf_counter() - t0) * 1e6)
             f_true = truth_filter.update(
                 truth.feet[0].force_in_world + truth.feet[1].force_in_world

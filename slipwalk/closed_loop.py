@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import pinocchio as pin
 import pybullet as pb
 
 from controller.footsteps import Footstep, Side
@@ -294,9 +293,7 @@ class ClosedLoop:
         if force_model is None:
             raise RuntimeError("estimator.force_source is not dynamic_model")
         m = self.model
-        q = m.q
-        rot = pin.Quaternion(float(q[6]), float(q[3]), float(q[4]), float(q[5])).matrix()
-        net = force_model.update_from_terms(rot, m.M[:3], m.h[:3], m.v)
+        net = force_model.update_from_terms(m.q, m.M[:3], m.h[:3], m.v)
         sole_load = self.reading.sole_forces_in_foot[:, :, 2].sum(axis=1)
         if not np.isfinite(sole_load).all():  # a dropout: count the points that report
             sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)

@@ -22,11 +22,15 @@ SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 @pytest.fixture(scope="module")
 def short_course(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     """The patch course cut short: 7 s of walking, 4 s of it on a mu = 0.08 patch."""
+    out = tmp_path_factory.mktemp("course")
+    return out, _run_short_course(out)
+
+
+def _run_short_course(out: Path) -> dict:
     settings = load_config(
         Settings, SCENARIOS / "patch_course.toml", ["run.duration=7.0", "run.goal_distance=2.6"]
     )
-    out = tmp_path_factory.mktemp("course")
-    summary = run_course(
+    return run_course(
         settings,
         out,
         modes=["none", "slip_aware", "oracle"],
@@ -35,7 +39,6 @@ def short_course(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
         jobs=2,
         progress=False,
     )
-    return out, summary
 
 
 def _rows(out: Path) -> list[dict[str, str]]:
@@ -66,18 +69,7 @@ def test_the_baseline_slips_more_than_the_slip_aware_walker(short_course) -> Non
 def test_a_second_call_runs_only_what_is_missing(short_course, tmp_path: Path) -> None:
     out, _ = short_course
     stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/metrics.json")}
-    settings = load_config(
-        Settings, SCENARIOS / "patch_course.toml", ["run.duration=7.0", "run.goal_distance=2.6"]
-    )
-    run_course(
-        settings,
-        out,
-        modes=["none", "slip_aware", "oracle"],
-        mu_grid=[0.08],
-        seeds=[1],
-        jobs=2,
-        progress=False,
-    )
+    _run_short_course(out)
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
     assert len(_rows(out)) == 3  # nothing counted twice
 

@@ -202,3 +202,6 @@ def test_vec3_matches_numpy() -> None:
     assert np.allclose(vec3.add(t(a), t(b)), a + b)
     assert np.allclose(vec3.sub(t(a), t(b)), a - b)
     assert np.allclose(vec3.scale(2.0, t(a)), 2 * a)
+    assert np.allclose(
+        vec3.point_velocity(t(a), t(b), t(r1[0]), t(r2[0])), a + np.cross(b, r1[0] - r2[0])
+    )
