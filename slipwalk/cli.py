@@ -1,16 +1,25 @@
 """The ``slipwalk`` command line.
 
 Every subcommand takes ``--config FILE`` and repeatable ``--set section.key=value``; the
-resolved configuration is written next to its outputs. A user error (bad configuration,
-unreadable input) prints one line, without a traceback, and exits with status 2.
+resolved configuration is written next to its outputs. Exit statuses:
+
+* 0: done; 1: done, but the command has a negative answer (``tune`` found no feasible trial);
+* 2: a user error (bad argument, configuration, input file, output folder), reported as one
+  line ``slipwalk: error: WHERE: WHAT ...``, without a traceback;
+* 130: interrupted (Ctrl-C); what was written so far is kept;
+* 141: the reader of the standard output went away (``slipwalk config --keys | head``):
+  nothing more is printed, as for any command killed by SIGPIPE;
+* 1 with ``slipwalk: internal error: ...``: a bug; ``-vv`` shows the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from slipwalk.config import load_config
 from slipwalk.errors import UserError
@@ -21,8 +30,19 @@ __all__ = ["main"]
 logger = logging.getLogger("slipwalk")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is in ``--help``)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see {self.prog} --help)\n")
+
+
+def _one_line(text: str) -> str:
+    return text.replace("\r", "\\r").replace("\n", "\\n")
+
+
 def _common_parser() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--config", metavar="FILE", help="TOML configuration file")
     common.add_argument(
         "--set",
@@ -53,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         walk,
     )
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="slipwalk",
         description="Slip-aware walking: friction estimation, slip prediction, walking control.",
     )
@@ -82,6 +102,22 @@ def _setup_logging(verbose: int, quiet: bool) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
 
 
+def _stdout_gone() -> int:
+    """The reader of stdout closed it: print nothing more (not even at exit)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # stdout is not a file (in-process callers)
+        pass
+    return 141
+
+
+def _error(text: str) -> int:
+    print(f"slipwalk: error: {_one_line(text)}", file=sys.stderr)  # noqa: T201
+    return 2
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = build_parser()
@@ -97,12 +133,25 @@ def main(argv: Sequence[str] | None = None) -> int:
             config = resolve_scenario(args.name)
         settings = load_config(Settings, config, args.overrides)
         status: int = args.run(args, settings)
+        sys.stdout.flush()
     except UserError as exc:
-        print(f"slipwalk: error: {exc}", file=sys.stderr)  # noqa: T201
-        return 2
+        return _error(str(exc))
     except KeyboardInterrupt:
         print("slipwalk: interrupted; what was written so far is kept", file=sys.stderr)  # noqa: T201
         return 130
+    except BrokenPipeError:
+        return _stdout_gone()
+    except OSError as exc:  # a file the command could not read or write (disk full, ...)
+        where = exc.filename if exc.filename is not None else "an input or output file"
+        return _error(f"{where}: {exc.strerror or exc}")
+    except Exception as exc:
+        logger.debug("internal error", exc_info=True)
+        print(  # noqa: T201
+            f"slipwalk: internal error: {type(exc).__name__}: {_one_line(str(exc))} (a bug in "
+            "slipwalk; -vv shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
     return status
 
 

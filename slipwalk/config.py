@@ -287,10 +287,22 @@ Sources = dict[str, str]  # dotted key -> file (or "--set") it was last set in
 
 
 def _source_of(sources: Sources, key: str, fallback: str) -> str:
-    while key:
-        if key in sources:
-            return sources[key]
-        key = key.rpartition(".")[0]
+    """The file (or ``--set``) that set ``key`` or the nearest table holding it.
+
+    ``floor.patches[2].mu`` is looked up as itself, then ``floor.patches``, then ``floor``. A
+    table that no source set as a whole (``foo`` of ``--set foo.bar=1``) is blamed on the
+    first source that set a key inside it.
+    """
+    probe = key
+    while probe:
+        if probe in sources:
+            return sources[probe]
+        last = probe.rpartition(".")[2]
+        probe = probe[: probe.rindex("[")] if last.endswith("]") else probe.rpartition(".")[0]
+    inside = key + "."
+    for dotted, source in sources.items():
+        if dotted.startswith(inside):
+            return source
     return fallback
 
 
@@ -332,8 +344,18 @@ def from_mapping(
         key = prefix + name
         current = getattr(base, name) if base is not None else _field_default(f)
         if name not in data:
-            if current is not dataclasses.MISSING:
-                kwargs[name] = current
+            if current is dataclasses.MISSING:
+                table = prefix.rstrip(".") or "the configuration"
+                raise ConfigError(
+                    _source_of(sources, prefix.rstrip("."), fallback_source),
+                    key,
+                    f"{table} has no {name!r}: {key} is required "
+                    f"({_allowed_text(tp, _meta(f))}); required here: "
+                    + ", ".join(
+                        n for n, g in fields.items() if _field_default(g) is dataclasses.MISSING
+                    ),
+                )
+            kwargs[name] = current
             continue
         value = data[name]
         src = _source_of(sources, key, fallback_source)
@@ -411,16 +433,38 @@ def to_mapping(obj: Any) -> dict[str, Any]:
 # --------------------------------------------------------------------------------------------
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: Path, included_from: Path | None = None) -> dict[str, Any]:
+    """Parse one TOML file; every way it can be unreadable is a one-line error."""
+    by = f" (included by {included_from})" if included_from is not None else ""
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
+        raw = path.read_bytes()
     except FileNotFoundError:
-        raise InputFileError(str(path), "configuration file not found") from None
+        raise InputFileError(str(path), f"configuration file not found{by}") from None
     except IsADirectoryError:
-        raise InputFileError(str(path), "is a directory, not a TOML file") from None
+        raise InputFileError(str(path), f"is a directory, not a TOML file{by}") from None
+    except PermissionError:
+        raise InputFileError(str(path), f"cannot read the configuration file{by}") from None
+    except (OSError, ValueError) as exc:  # a name too long, a NUL byte in it, ...
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise InputFileError(
+            str(path), f"cannot read the configuration file: {reason}{by}"
+        ) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            str(path),
+            None,
+            f"line {line}: byte 0x{raw[exc.start]:02x} is not UTF-8 text; a configuration file "
+            "must be UTF-8 TOML",
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), None, f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(str(path), None, "not valid TOML: nested too deeply") from None
 
 
 def _merge(
@@ -453,22 +497,32 @@ def _deep_copy(value: Any) -> Any:
 
 
 def _load_with_includes(
-    path: Path, merged: dict[str, Any], sources: Sources, stack: tuple[Path, ...]
+    path: Path,
+    merged: dict[str, Any],
+    sources: Sources,
+    stack: tuple[Path, ...],
+    included_from: Path | None = None,
 ) -> None:
-    resolved = path.resolve()
+    try:
+        resolved = path.resolve()
+    except (OSError, ValueError, RuntimeError) as exc:
+        by = f" (included by {included_from})" if included_from is not None else ""
+        raise InputFileError(str(path), f"not a usable file name: {exc}{by}") from None
     if resolved in stack:
         chain = " -> ".join(str(p) for p in (*stack, resolved))
         raise ConfigError(str(path), "include", f"circular include: {chain}")
-    data = _read_toml(path)
+    data = _read_toml(path, included_from)
     includes = data.pop("include", [])
     if isinstance(includes, str):
         includes = [includes]
-    if not isinstance(includes, list) or not all(isinstance(i, str) for i in includes):
+    if not isinstance(includes, list) or not all(isinstance(i, str) and i for i in includes):
         raise ConfigError(
-            str(path), "include", "include must be a list of file paths (relative to this file)"
+            str(path),
+            "include",
+            "include must be a file path or a list of file paths (relative to this file)",
         )
     for inc in includes:
-        _load_with_includes(path.parent / inc, merged, sources, (*stack, resolved))
+        _load_with_includes(path.parent / inc, merged, sources, (*stack, resolved), path)
     _merge(merged, data, str(path), sources, "")
 
 
@@ -484,7 +538,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         value = raw
     if raw.lower() in ("nan", "+nan", "-nan"):
         value = float("nan")
@@ -525,6 +579,26 @@ def load_config(
     return from_mapping(root_cls, merged, sources=sources, fallback_source=fallback)
 
 
+_TOML_ESCAPES = {
+    "\\": "\\\\",
+    '"': '\\"',
+    "\b": "\\b",
+    "\t": "\\t",
+    "\n": "\\n",
+    "\f": "\\f",
+    "\r": "\\r",
+}
+
+
+def _toml_char(c: str) -> str:
+    """One character of a TOML basic string, escaped where TOML requires it."""
+    if c in _TOML_ESCAPES:
+        return _TOML_ESCAPES[c]
+    if ord(c) < 0x20 or ord(c) == 0x7F:
+        return f"\\u{ord(c):04x}"
+    return c
+
+
 def toml_value(value: Any) -> str:
     """``value`` (bool, int, float, str, or a list of them) as a TOML literal."""
     if isinstance(value, bool):
@@ -538,8 +612,7 @@ def toml_value(value: Any) -> str:
             return "nan"
         return repr(value)
     if isinstance(value, str):
-        escaped = value.replace("\\", "\\\\").replace('"', '\\"')
-        return f'"{escaped}"'
+        return '"' + "".join(_toml_char(c) for c in value) + '"'
     if isinstance(value, list | tuple):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")

@@ -20,7 +20,9 @@ class RunConfig:
     settle_time: float = setting(
         1.0, unit="s", doc="time kept after the walk is finished (duration = 0)", ge=0.0
     )
-    seed: int = setting(0, unit="1", doc="seed of the sensors' noise and the mass perturbation")
+    seed: int = setting(
+        0, unit="1", doc="seed of the sensors' noise and the mass perturbation", ge=0
+    )
     mass_perturbation: float = setting(
         0.0,
         unit="1",
