@@ -4,20 +4,31 @@
 order (``_`` skips a column), maps it onto the estimator's inputs and units
 (:class:`~estimation.config.LogConfig`), and reports any unreadable cell with its file, line
 and column. Empty cells and ``nan`` are kept as NaN: the predictor flags those samples
-invalid, holds its state and counts them. :func:`summarize` condenses a replay into the
-figures written to ``summary.json``; :func:`write_estimates_csv` writes one row per sample.
+invalid, holds its state and counts them.
+
+The file is UTF-8 text (a leading byte-order mark is skipped); every line has exactly as many
+fields as the header (or ``--columns``) names. A ``label`` cell is one of :data:`LABELS`, or
+empty for a sample without a label (left out of the confusion table): anything else, such as
+a label cut mid-word by a truncated recording, is an error naming its line, not a new class.
+
+:func:`summarize` condenses a replay into the figures written to ``summary.json``;
+:func:`write_estimates_csv` writes one row per sample.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import difflib
+import io
 import logging
 import math
+import os
+import tempfile
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import numpy as np
 import numpy.typing as npt
@@ -25,10 +36,11 @@ import numpy.typing as npt
 from estimation.config import EstimatorConfig, LogConfig
 from estimation.friction_estimator import SlipState
 from estimation.slip_predictor import PredictionLog
-from slipwalk.errors import InputFileError, LogFormatError
+from slipwalk.errors import FieldError, InputFileError, LogFormatError
 
 __all__ = [
     "KNOWN_COLUMNS",
+    "LABELS",
     "RecordedLog",
     "read_log",
     "summarize",
@@ -41,6 +53,8 @@ KNOWN_COLUMNS = ("t", "fx", "fy", "fz", "ax", "ay", "az", "ffx", "ffy", "label")
 _FORCE = ("fx", "fy", "fz", "ffx", "ffy")
 _ACCEL = ("ax", "ay", "az")
 STATE_LABELS = tuple(s.label for s in SlipState)
+#: The values a ``label`` cell may hold: the foot in the air, or its true slip state.
+LABELS = ("swing", *STATE_LABELS)
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,48 @@ def _parse_float(text: str, path: str, line: int, column: str) -> float:
         return float(text)
     except ValueError:
         raise LogFormatError(path, f"{text!r} is not a number", line=line, column=column) from None
+
+
+def _check_label(text: str, path: str, line: int, column: str, last: bool) -> str:
+    label = text.strip()
+    if label == "" or label in LABELS:
+        return label
+    cut = [known for known in LABELS if known.startswith(label)]
+    if cut:
+        hint = f"; cut short from {cut[0]!r}?" + (" (the last line of the file)" if last else "")
+    else:
+        close = difflib.get_close_matches(label, LABELS, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+    raise LogFormatError(
+        path,
+        f"label {label!r} is not one of {', '.join(LABELS)} (or empty: no label){hint}",
+        line=line,
+        column=column,
+    )
+
+
+def _read_rows(p: Path) -> list[list[str]]:
+    """The CSV rows of ``p``; undecodable or unparsable text is a :class:`LogFormatError`."""
+    spath = str(p)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputFileError(spath, f"cannot read the log: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(
+            spath,
+            f"byte 0x{raw[exc.start]:02x} is not UTF-8 text; a foot log is a CSV text file",
+            line=raw[: exc.start].count(b"\n") + 1,
+        ) from None
+    reader = csv.reader(io.StringIO(text, newline=""))
+    try:
+        return list(reader)
+    except csv.Error as exc:
+        raise LogFormatError(
+            spath, f"not CSV text ({exc}); a foot log is a CSV text file", line=reader.line_num
+        ) from None
 
 
 def _looks_numeric(row: list[str]) -> bool:
@@ -109,12 +165,13 @@ def read_log(
             a header where none is expected, non-increasing time.
     """
     config = config or LogConfig()
+    if rate is not None and not (math.isfinite(rate) and rate > 0.0):
+        raise FieldError("rate", rate, "a finite sample rate > 0, in Hz")
     p = Path(path)
     spath = str(p)
     if not p.is_file():
         raise InputFileError(spath, "log file not found" if not p.exists() else "not a file")
-    with p.open(newline="") as fh:
-        rows = list(csv.reader(fh))
+    rows = _read_rows(p)
     # Drop trailing empty lines but keep line numbering of the rest.
     numbered = [(i + 1, row) for i, row in enumerate(rows) if any(c.strip() for c in row)]
     if not numbered:
@@ -133,7 +190,8 @@ def read_log(
         if dupes:
             raise LogFormatError(spath, f"--columns names {dupes[0]!r} twice")
         first_line, first = numbered[0]
-        if not _looks_numeric(first):
+        numeric = [i for i, name in enumerate(columns) if name not in ("_", "label")]
+        if not _looks_numeric([first[i] for i in numeric if i < len(first)]):
             raise LogFormatError(
                 spath,
                 "--columns was given but this line is not numeric; drop --columns to read "
@@ -172,6 +230,11 @@ def read_log(
                 if close
                 else ""
             )
+        if columns is None and sum(_looks_numeric([h]) and bool(h) for h in header) > 1:
+            hint += (
+                "; the first line looks like data, not a header: name the columns with "
+                "--columns (e.g. --columns t,fx,fy,fz,ax,ay,az,label)"
+            )
         raise LogFormatError(
             spath,
             f"required column {shown!r} is missing{hint} (columns found: {', '.join(header)})",
@@ -186,13 +249,21 @@ def read_log(
     label_values: list[str] = []
     lines = np.empty(n, dtype=np.int64)
     names_shown = {k: (getattr(mapping, k) if columns is None else k) for k in index}
+    named_by = "--columns names" if columns is not None else "the header has"
+    last_line = numbered[-1][0]
     for j, (line, row) in enumerate(data):
-        if len(row) < width:
-            raise LogFormatError(spath, f"{len(row)} fields, expected {width}", line=line)
+        if len(row) != width:
+            raise LogFormatError(
+                spath,
+                f"{len(row)} fields, expected {width} ({named_by} {width} columns)",
+                line=line,
+            )
         lines[j] = line
         for name, col in index.items():
             if name == "label":
-                label_values.append(row[col].strip())
+                label_values.append(
+                    _check_label(row[col], spath, line, names_shown[name], line == last_line)
+                )
             else:
                 values[name].append(_parse_float(row[col], spath, line, names_shown[name]))
 
@@ -210,16 +281,20 @@ def read_log(
             arr = arr * (config.accel_scale * config.accel_sign[axis])
         signals[name] = arr
 
-    sample_rate = rate if rate is not None and rate > 0 else config.rate
+    sample_rate = rate if rate is not None else config.rate
     if "t" in values:
-        t = np.asarray(values["t"], dtype=np.float64) * config.time_scale
+        if rate is not None:
+            logger.warning("%s: the log has a t column; --rate %g is not used", spath, rate)
+        with np.errstate(over="ignore"):
+            t = np.asarray(values["t"], dtype=np.float64) * config.time_scale
         bad = ~np.isfinite(t)
         if bad.any():
             k = int(np.argmax(bad))
             raise LogFormatError(
-                spath, "time is not a number", line=int(lines[k]), column=names_shown["t"]
+                spath, "time is not a finite number", line=int(lines[k]), column=names_shown["t"]
             )
-        back = np.diff(t) <= 0.0
+        with np.errstate(over="ignore"):
+            back = np.diff(t) <= 0.0
         if back.any():
             k = int(np.argmax(back)) + 1
             raise LogFormatError(
@@ -303,7 +378,7 @@ def summarize(
             ]
         )
         labels = np.array(log.labels)
-        for label in sorted(set(log.labels)):
+        for label in sorted(set(log.labels) - {""}):
             row = state_names[labels == label]
             counts = Counter(row.tolist())
             table[label] = {
@@ -331,23 +406,42 @@ def write_estimates_csv(path: str | Path, t: npt.ArrayLike, pred: PredictionLog)
         header += [f"state_{axis}"] + [f"{prefix}_{q}_{axis}" for q in ("c", "s", "st", "suf")]
     t_arr = np.asarray(t, dtype=np.float64)
     n_axes = len(pred.axis_names)
-    with Path(path).open("w", newline="") as fh:
-        fh.write(",".join(header) + "\n")
-        labels = STATE_LABELS
-        for k in range(t_arr.shape[0]):
-            parts = [
-                f"{t_arr[k]:.6f}",
-                "1" if pred.valid[k] else "0",
-                "1" if pred.contact[k] else "0",
-                "1" if pred.slip_detected[k] else "0",
-                labels[pred.state[k]],
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            _write_estimate_rows(fh, header, t_arr, pred, n_axes)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _write_estimate_rows(
+    fh: TextIO,
+    header: list[str],
+    t_arr: npt.NDArray[np.float64],
+    pred: PredictionLog,
+    n_axes: int,
+) -> None:
+    fh.write(",".join(header) + "\n")
+    labels = STATE_LABELS
+    for k in range(t_arr.shape[0]):
+        parts = [
+            f"{t_arr[k]:.6f}",
+            "1" if pred.valid[k] else "0",
+            "1" if pred.contact[k] else "0",
+            "1" if pred.slip_detected[k] else "0",
+            labels[pred.state[k]],
+        ]
+        for i in range(n_axes):
+            parts.append(labels[pred.axis_state[k, i]])
+            parts += [
+                f"{pred.f_c[k, i]:.6g}",
+                f"{pred.f_s[k, i]:.6g}",
+                f"{pred.f_st[k, i]:.6g}",
+                f"{pred.f_suf[k, i]:.6g}",
             ]
-            for i in range(n_axes):
-                parts.append(labels[pred.axis_state[k, i]])
-                parts += [
-                    f"{pred.f_c[k, i]:.6g}",
-                    f"{pred.f_s[k, i]:.6g}",
-                    f"{pred.f_st[k, i]:.6g}",
-                    f"{pred.f_suf[k, i]:.6g}",
-                ]
-            fh.write(",".join(parts) + "\n")
+        fh.write(",".join(parts) + "\n")
