@@ -15,6 +15,7 @@ __all__ = [
     "FieldError",
     "InputFileError",
     "LogFormatError",
+    "OutputDirError",
     "SlipwalkError",
     "UserError",
 ]
@@ -112,3 +113,23 @@ class LogFormatError(InputFileError):
             where += f" column {column!r}"
         super().__init__(path + (":" + where if where else ""), message)
         self.path = path
+
+
+class OutputDirError(UserError):
+    """An output folder already holds the outputs of another run.
+
+    Attributes:
+        path: The folder.
+        found: The command whose outputs are there (``"walk"``, ``"course"``, ...).
+        command: The command that was refused the folder.
+    """
+
+    def __init__(self, path: str, found: str, command: str) -> None:
+        self.path = path
+        self.found = found
+        self.command = command
+        what = "an earlier" if found == command else "a"
+        super().__init__(
+            f"{path}: holds the outputs of {what} `slipwalk {found}` run; give a new or empty "
+            f"--out folder, or --overwrite to delete that run's outputs first"
+        )

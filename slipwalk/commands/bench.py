@@ -16,7 +16,7 @@ import math
 from typing import Any
 
 from slipwalk.commands.walk import DEFAULT_SCENARIO
-from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir, write_json, write_resolved_config
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "format_report", "run"]
@@ -50,6 +50,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     p.add_argument(
         "--quick", action="store_true", help="a 2 s walk, fewer repeats, a 4-step placo plan"
     )
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, default_config=DEFAULT_SCENARIO)
 
 
@@ -289,7 +290,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
     for s in suites:
         if s not in SUITES:
             raise UserError(f"--only: unknown suite {s!r} (known: {', '.join(SUITES)})")
-    out = prepare_out_dir(args.out)
+    out = claim_out_dir(args.out, "bench", overwrite=args.overwrite)
     write_resolved_config(out, settings, "bench")
     results = benchmarks.run_bench(settings, suites, quick=args.quick)
     write_json(out / "bench.json", results)

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from slipwalk.errors import InputFileError, UserError
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "resolve_scenario", "run"]
@@ -48,6 +49,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     )
     p.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 1,3,5")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, config_from_name=True)
 
 
@@ -61,12 +63,14 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
     if any(not (0.0 <= v <= 2.0) for v in grid):
         raise UserError(f"--mu-grid {args.mu_grid!r}: each mu must be in [0, 2]")
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    seeds = parse_seeds(args.seeds)
+    claim_out_dir(args.out, "course", overwrite=args.overwrite)
     summary = run_course(
         settings,
         args.out,
         modes=modes,
         mu_grid=grid,
-        seeds=parse_seeds(args.seeds),
+        seeds=seeds,
         jobs=args.jobs,
     )
     lines = []

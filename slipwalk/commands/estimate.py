@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 
 from estimation.replay import read_log, summarize, write_estimates_csv
 from estimation.slip_predictor import predict_batch
 from slipwalk.errors import UserError
-from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir, write_json, write_resolved_config
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "run"]
@@ -34,6 +35,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
         "(known: t fx fy fz ax ay az ffx ffy label)",
     )
     p.add_argument("--rate", type=float, help="sample rate in Hz of a log without a t column")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run)
 
 
@@ -44,6 +46,8 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
             "from the robot's state during a walk; a log replay reads fx, fy, fz from the log: "
             'allowed here is "ankle"'
         )
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate > 0.0):
+        raise UserError(f"--rate {args.rate}: must be a finite sample rate > 0, in Hz")
     columns = None
     if args.columns:
         columns = [c for c in args.columns.replace(" ", ",").split(",") if c]
@@ -54,7 +58,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         rate=args.rate,
         needs_sole_force=settings.estimator.detector == "sole_force",
     )
-    out = prepare_out_dir(args.out)
+    out = claim_out_dir(args.out, "estimate", overwrite=args.overwrite)
     write_resolved_config(out, settings, "estimate")
     pred = predict_batch(settings.estimator, log.signals)
     write_estimates_csv(out / "estimates.csv", log.t, pred)

@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from slipwalk.errors import UserError
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "run"]
@@ -42,6 +43,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     p.add_argument(
         "--jobs", type=int, default=2, help="parallel processes (default 2; 0: in this process)"
     )
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, default_config=DEFAULT_SCENARIO)
 
 
@@ -60,11 +62,13 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
     if args.jobs < 0:
         raise UserError(f"--jobs {args.jobs}: 0 (in this process) or more processes")
     grid = [parse_grid(text) for text in args.grid]
+    seeds = parse_seeds(args.seeds)
+    claim_out_dir(args.out, "sweep", overwrite=args.overwrite)
     result = sweep(
         args.config or args.default_config,
         args.out,
         grid=grid,
-        seeds=parse_seeds(args.seeds),
+        seeds=seeds,
         overrides=args.overrides,
         jobs=args.jobs,
     )

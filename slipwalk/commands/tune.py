@@ -6,6 +6,7 @@ import argparse
 from typing import Any
 
 from slipwalk.errors import UserError
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "parse_courses", "run"]
@@ -67,6 +68,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
         "--sampler", default="tpe", choices=("tpe", "nsga2", "random"), help="Optuna sampler"
     )
     p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler (0)")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run)
 
 
@@ -123,6 +125,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
             raise UserError(f"--false-alarms-limit {args.false_alarms_limit}: a number >= 0")
         space = dataclasses.replace(space, false_alarms_limit=args.false_alarms_limit)
     holdout = not args.no_holdout
+    claim_out_dir(args.out, "tune", overwrite=args.overwrite)
     with quiet_optuna():
         result = tune(
             args.out,

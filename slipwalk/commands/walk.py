@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import sys
 
+from slipwalk.errors import FieldError, UserError
+from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
-__all__ = ["add_parser", "print_summary", "run"]
+__all__ = ["add_parser", "check_display", "print_summary", "run"]
 
 DEFAULT_SCENARIO = "configs/scenarios/default.toml"
 
@@ -27,6 +31,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     p.add_argument("--duration", type=float, help="simulated seconds (default: the whole walk)")
     p.add_argument("--seed", type=int, help="seed of the noise and the model error")
     p.add_argument("--gui", action="store_true", help="open PyBullet's viewer")
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, default_config=DEFAULT_SCENARIO)
 
 
@@ -53,15 +58,33 @@ def print_summary(metrics: dict[str, object], out: str) -> None:
     print("\n".join(lines))  # noqa: T201 - the command's report
 
 
-def run(args: argparse.Namespace, settings: Settings) -> int:
-    from slipwalk.walk_run import run_walk
+def check_display() -> None:
+    """PyBullet's viewer needs a display: say so before PyBullet fails with its own noise."""
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise UserError(
+            "--gui: no display (DISPLAY is not set); run without --gui and replay the walk with "
+            "`slipwalk view DIR`, or forward a display (ssh -X)"
+        )
 
+
+def run(args: argparse.Namespace, settings: Settings) -> int:
+    flags = {"duration": args.duration, "seed": args.seed}
     run_cfg = settings.run
-    if args.duration is not None:
-        run_cfg = dataclasses.replace(run_cfg, duration=args.duration)
-    if args.seed is not None:
-        run_cfg = dataclasses.replace(run_cfg, seed=args.seed)
+    for key, value in flags.items():
+        if value is None:
+            continue
+        try:
+            run_cfg = dataclasses.replace(run_cfg, **{key: value})
+        except FieldError as exc:
+            raise UserError(f"--{key} {value}: must be {exc.allowed}") from None
     settings = dataclasses.replace(settings, run=run_cfg)
+    if args.gui:
+        check_display()
+    claim_out_dir(args.out, "walk", overwrite=args.overwrite)
+    from slipwalk.walk_run import run_walk  # loads the simulator: after the checks
+
     metrics = run_walk(settings, args.out, gui=args.gui)
     print_summary(metrics, args.out)
     return 0
