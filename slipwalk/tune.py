@@ -778,8 +778,45 @@ def tuned_toml(
     return dump_toml(data, header=header)
 
 
+def _readable_axis(axis: Any, values: Sequence[float]) -> None:
+    """Plain tick labels on one axis of the Pareto plot, whatever the spread of the values.
+
+    Trials that differ by 1e-7 would get an offset ("1e-7+2.9604e-1") and long labels that
+    overlap: the axis spans at least 2 % of the largest value (and 1e-3), centred on the
+    values, with at most 5 ticks and no offset.
+    """
+    from matplotlib.ticker import MaxNLocator, ScalarFormatter
+
+    finite = [float(v) for v in values if v is not None and math.isfinite(v)]
+    if finite:
+        lo, hi = min(finite), max(finite)
+        min_span = max(0.02 * max(abs(lo), abs(hi)), 1e-3)
+        pad = max(min_span - (hi - lo), 0.0) / 2.0 + 0.05 * max(hi - lo, min_span)
+        limits = (lo - pad, hi + pad)
+        if axis.axis_name == "x":
+            axis.axes.set_xlim(*limits)
+        else:
+            axis.axes.set_ylim(*limits)
+    axis.set_major_locator(MaxNLocator(nbins=5, min_n_ticks=3))
+    formatter = ScalarFormatter(useOffset=False)
+    formatter.set_scientific(False)
+    axis.set_major_formatter(formatter)
+
+
 def plot_pareto(entries: Sequence[Mapping[str, Any]], chosen: Any, path: Path) -> None:
     """Slip distance against speed for every complete trial, the front and the choice."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = pareto_figure(entries, chosen)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def pareto_figure(entries: Sequence[Mapping[str, Any]], chosen: Any) -> Any:
+    """The figure of :func:`plot_pareto` (a matplotlib Figure, not yet saved)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -832,11 +869,12 @@ def plot_pareto(entries: Sequence[Mapping[str, Any]], chosen: Any, path: Path) -
     ax.set_ylabel("mean course speed (m/s)")
     ax.set_title("slipwalk tune: trials (colour: share of walks that fell)")
     ax.grid(True, alpha=0.3)
+    _readable_axis(ax.xaxis, [e["slip_distance_m"] for e in done])
+    _readable_axis(ax.yaxis, [e["speed_mps"] for e in done])
     if done:
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def export(
