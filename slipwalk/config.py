@@ -287,22 +287,24 @@ Sources = dict[str, str]  # dotted key -> file (or "--set") it was last set in
 
 
 def _source_of(sources: Sources, key: str, fallback: str) -> str:
-    """The file (or ``--set``) that set ``key`` or the nearest table holding it.
+    """The file (or ``--set``) that set ``key``, a key inside it, or the nearest table holding it.
 
-    ``floor.patches[2].mu`` is looked up as itself, then ``floor.patches``, then ``floor``. A
-    table that no source set as a whole (``foo`` of ``--set foo.bar=1``) is blamed on the
-    first source that set a key inside it.
+    A table that no source set as a whole (``foo`` of ``--set foo.bar=1``) is blamed on the
+    first source that set a key inside it; then ``floor.patches[2].mu`` is looked up as
+    ``floor.patches``, then ``floor``.
     """
+    if key in sources:
+        return sources[key]
+    inside = key + "."
+    for dotted, source in sources.items():
+        if dotted.startswith(inside):
+            return source
     probe = key
     while probe:
         if probe in sources:
             return sources[probe]
         last = probe.rpartition(".")[2]
         probe = probe[: probe.rindex("[")] if last.endswith("]") else probe.rpartition(".")[0]
-    inside = key + "."
-    for dotted, source in sources.items():
-        if dotted.startswith(inside):
-            return source
     return fallback
 
 

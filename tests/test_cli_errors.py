@@ -250,6 +250,10 @@ def test_headerless_log_with_a_label_column(tmp_path: Path) -> None:
 def test_set_of_an_unknown_section_blames_set() -> None:
     line = one_error(["config", "--set", "foo.bar=1"])
     assert line.startswith("slipwalk: error: --set: unknown key 'foo'"), line
+    # an unknown table inside a section that the configuration file sets
+    scenario = str(ROOT / "configs" / "scenarios" / "default.toml")
+    line = one_error(["config", "--config", scenario, "--set", "sensors.imu.rate=1"])
+    assert line.startswith("slipwalk: error: --set: unknown key 'sensors.imu'"), line
 
 
 def test_missing_include_names_the_including_file(tmp_path: Path) -> None:
