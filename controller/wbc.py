@@ -67,7 +67,7 @@ from scipy.linalg import lapack
 from controller.config import ControllerConfig
 from controller.robot_model import FOOT_NAMES, RobotModel
 
-__all__ = ["QpResult", "QpTasks", "WholeBodyQP", "friction_cone_rows"]
+__all__ = ["QpResult", "QpTasks", "WholeBodyQP", "friction_cone_rows", "internal_force_pair"]
 
 logger = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
@@ -89,6 +89,37 @@ def friction_cone_rows(mu: float, facets: int) -> FloatArray:
     return rows
 
 
+def internal_force_pair(
+    model: RobotModel, foot: str, magnitude: float
+) -> tuple[FloatArray, FloatArray]:
+    r"""An internal force pair between the two feet: the corner forces (4, 3) of ``foot`` and
+    of the other foot, in world axes (N), forces of the floor on the robot.
+
+    The floor pushes ``foot`` with ``magnitude`` towards the other foot and the other foot
+    back, each force shared equally by the foot's four corners, along the line joining the
+    centroids :math:`c_a, c_b` of the two feet's corners (at the model's state):
+    :math:`f_a = m\,(c_b - c_a)/\|c_b - c_a\|`, :math:`f_b = -f_a`. Both the net force and
+    the net moment :math:`(c_a - c_b) \times f_a` are zero, so the pair lies in the null
+    space of the floating-base rows :math:`J_u^T f`: added to any solution of the QP it leaves
+    the accelerations, and so the CoM, unchanged, and only the joint torques
+    :math:`-J_a^T f` carry it. It raises ``foot``'s tangential ratio by
+    :math:`m / f_{z}` while the other foot holds it (the friction probe).
+    """
+    other = "right" if foot == "left" else "left"
+    centroid = model.corners_in_foot.mean(axis=0)
+    ta, tb = model.frames[foot], model.frames[other]
+    ca = ta.position_in_world + ta.rotation_to_world @ centroid
+    cb = tb.position_in_world + tb.rotation_to_world @ centroid
+    line = cb - ca
+    length = float(np.linalg.norm(line))
+    if not length > 1e-9:
+        zero = np.zeros((4, 3))
+        return zero, zero.copy()
+    per_corner = (magnitude / (4.0 * length)) * line
+    fa = np.tile(per_corner, (4, 1))
+    return fa, -fa
+
+
 @dataclass
 class QpTasks:
     """The desired accelerations of the tasks for one solve.
@@ -101,6 +132,10 @@ class QpTasks:
         posture_acceleration: Desired joint accelerations, controller order (rad/s^2).
         swing_acceleration: Per swing foot, desired 6-D acceleration of its sole frame,
             LOCAL_WORLD_ALIGNED [linear; angular] (m/s^2, rad/s^2).
+        internal_force: ``(foot, magnitude)``: in double support, an internal force pair of
+            ``magnitude`` (N) that the floor applies to ``foot`` towards the other foot, and
+            to the other foot back (:func:`internal_force_pair`); None or in single support:
+            none.
     """
 
     stance: tuple[str, ...]
@@ -109,6 +144,7 @@ class QpTasks:
     trunk_angular_acceleration: FloatArray
     posture_acceleration: FloatArray
     swing_acceleration: dict[str, FloatArray] = field(default_factory=dict)
+    internal_force: tuple[str, float] | None = None
 
 
 @dataclass
@@ -180,6 +216,8 @@ class _Structure:
         self.task_jacobian = np.zeros((18, nv))
         self.task_target = np.zeros(18)
         self.solution = np.zeros(n)  # the last accepted solution (either path)
+        self.force_reference = np.zeros(3 * nc)  # an internal force pair's corner forces (N)
+        self.has_reference = False  # g's force part holds a pair's reference
         self.has_solution = False
         self.posture_diag = np.zeros(0, dtype=np.intp)
         self.accel_diag = np.zeros(0, dtype=np.intp)
@@ -293,6 +331,17 @@ class WholeBodyQP:
         H.reshape(-1)[st.posture_diag] += w
         H.reshape(-1)[st.accel_diag] += cfg.acceleration_weight
         gv[jv] -= w * tasks.posture_acceleration
+        # An internal force pair (double support only): the forces' regularization is taken
+        # about it, w_f |f~ - f~_ref|^2, so g's force part is -w_f f~_ref. The pair is in the
+        # null space of the base rows, so the optimum is the one without it, shifted by it.
+        f_ref = self._internal_force(st, tasks)
+        if f_ref is None:
+            if st.has_reference:
+                g[nv:] = 0.0
+                st.has_reference = False
+        else:
+            np.multiply(f_ref, -cfg.force_weight / cfg.qp.force_scale, out=g[nv:])
+            st.has_reference = True
 
         # --- equalities: floating-base dynamics (acceleration columns), stance feet at rest --
         A, b = st.A, st.b
@@ -306,7 +355,7 @@ class WholeBodyQP:
         st.full_problem = False
         t1 = time.perf_counter()
 
-        equality = self._equality_optimum(st) if cfg.qp.equality_first else None
+        equality = self._equality_optimum(st, f_ref) if cfg.qp.equality_first else None
         t2 = time.perf_counter()
         if equality is not None:
             x, torques = equality
@@ -376,9 +425,28 @@ class WholeBodyQP:
         if not st.full_problem:
             self._assemble_proxqp_rows(st)
 
-    def _equality_optimum(self, st: _Structure) -> tuple[FloatArray, FloatArray] | None:
+    def _internal_force(self, st: _Structure, tasks: QpTasks) -> FloatArray | None:
+        """The internal force pair of ``tasks`` as the stance corners' forces (N), flat in
+        the QP's order, or None (single support, no pair, or a zero magnitude)."""
+        pair = tasks.internal_force
+        if pair is None or len(st.stance) != 2 or not pair[1] > 0.0:
+            return None
+        foot, magnitude = pair
+        if foot not in st.stance:
+            return None
+        fa, fb = internal_force_pair(self.model, foot, float(magnitude))
+        f_ref = st.force_reference
+        k = st.stance.index(foot)
+        f_ref[12 * k : 12 * k + 12] = fa.reshape(-1)
+        f_ref[12 * (1 - k) : 12 * (1 - k) + 12] = fb.reshape(-1)
+        return f_ref
+
+    def _equality_optimum(
+        self, st: _Structure, f_ref: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray] | None:
         """The optimum without the inequalities and its torques, if it satisfies every
-        inequality (checked in physical form), else None."""
+        inequality (checked in physical form), else None. ``f_ref``: the internal force pair
+        the forces are regularized about (N), which shifts the forces and nothing else."""
         cfg = self.config
         wf = cfg.force_weight
         if wf <= 0.0:
@@ -412,6 +480,8 @@ class WholeBodyQP:
         vdot = z[:nv]
         # The corner forces (N): f = s f~ = s^2 J_u S^-1 (M_u vdot - b_u) = J_u T [vdot; -1].
         f = jc_u @ (t[:, :nv] @ vdot - t[:, nv])
+        if f_ref is not None:
+            f += f_ref
         x = st.x_equality
         x[:nv] = vdot
         np.divide(f, s, out=x[nv:])

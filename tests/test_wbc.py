@@ -15,15 +15,14 @@ import pytest
 
 from controller.config import ControllerConfig
 from controller.robot_model import RobotModel
-from controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows
+from controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows, internal_force_pair
 from sim.config import RobotConfig
 from sim.robot import describe_robot
 
 G = 9.81
 
 
-@pytest.fixture(scope="module")
-def standing(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+def _standing_model(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
     d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
     m = RobotModel(
         str(d.urdf_path),
@@ -44,6 +43,23 @@ def standing(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
     m.update(q, v)
     q[2] -= m.frames["left"].position_in_world[2]  # soles on z = 0
     m.update(q, v)
+    return m
+
+
+@pytest.fixture(scope="module")
+def standing(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+    return _standing_model(tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def stepped(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+    """The standing robot with the legs moved in pitch and roll (feet neither abreast nor
+    coplanar): a state where a pair along a wrong line would carry a net moment."""
+    m = _standing_model(tmp_path_factory)
+    rng = np.random.default_rng(7)
+    q = m.q.copy()
+    q[7:] += rng.normal(0.0, 0.08, m.n_joints)
+    m.update(q, np.zeros(m.nv))
     return m
 
 
@@ -280,3 +296,60 @@ def test_equality_path_needs_a_force_regularization(standing: RobotModel) -> Non
     qp = WholeBodyQP(m, ControllerConfig(force_weight=0.0))
     r = qp.solve(tasks(m))
     assert r.ok and r.path == "proxqp"
+
+
+def test_internal_force_pair_is_in_the_null_space_of_the_base_rows(stepped) -> None:
+    """Zero net force and moment: J_u^T f = 0 for the corners' base Jacobian columns."""
+    m = stepped
+    for foot in ("left", "right"):
+        fa, fb = internal_force_pair(m, foot, 150.0)
+        other = "right" if foot == "left" else "left"
+        _, ja = m.corner_jacobians(foot)
+        ja = ja.copy()
+        _, jb = m.corner_jacobians(other)
+        wrench = ja[:, :6].T @ fa.reshape(-1) + jb[:, :6].T @ fb.reshape(-1)
+        np.testing.assert_allclose(wrench, 0.0, atol=1e-9 * 150.0)
+        # The floor pushes `foot` towards the other foot, with the magnitude asked for.
+        towards = m.frames[other].position_in_world - m.frames[foot].position_in_world
+        total = fa.sum(axis=0)
+        assert math.isclose(float(np.linalg.norm(total)), 150.0, rel_tol=1e-12)
+        assert float(total @ towards) > 0.0
+
+
+@pytest.mark.parametrize("equality_first", [True, False])
+def test_internal_force_shifts_the_forces_and_nothing_else(stepped, equality_first) -> None:
+    """The pair in the forces' regularization: with no inequality active, the same
+    accelerations (so the same CoM), the forces shifted by exactly the pair, the torques by
+    -J_a^T f_pair (both QP paths)."""
+    m = stepped
+    cfg = ControllerConfig()
+    cfg = replace(cfg, qp=replace(cfg.qp, equality_first=equality_first, eps_abs=1e-9))
+    plain = tasks(m)
+    probed = replace(plain, internal_force=("left", 120.0))
+    a = WholeBodyQP(m, cfg).solve(plain)
+    b = WholeBodyQP(m, cfg).solve(probed)
+    assert a.ok and b.ok
+    assert a.path == b.path == ("equality" if equality_first else "proxqp")
+    np.testing.assert_allclose(b.accelerations, a.accelerations, atol=1e-6)
+    fa, fb = internal_force_pair(m, "left", 120.0)
+    np.testing.assert_allclose(b.forces["left"] - a.forces["left"], fa, atol=1e-3)
+    np.testing.assert_allclose(b.forces["right"] - a.forces["right"], fb, atol=1e-3)
+    _, jl = m.corner_jacobians("left")
+    jl = jl.copy()
+    _, jr = m.corner_jacobians("right")
+    jv = m.joint_v_select
+    shift = -(jl[:, jv].T @ fa.reshape(-1) + jr[:, jv].T @ fb.reshape(-1))
+    np.testing.assert_allclose(b.torques - a.torques, shift, atol=1e-3)
+
+
+def test_internal_force_stays_inside_the_cones(standing) -> None:
+    """A pair beyond what the probed foot's cone allows is cut by the cone, not the cone by
+    the pair."""
+    m = standing
+    cfg = ControllerConfig()
+    probed = replace(tasks(m, mu=0.05), internal_force=("left", 400.0))
+    result = WholeBodyQP(m, cfg).solve(probed)
+    assert result.ok
+    assert result.path == "proxqp"
+    assert_cones(result, 0.05, cfg.cone_facets)
+    np.testing.assert_allclose(total_force(result), [0.0, 0.0, m.mass * G], atol=0.5)
