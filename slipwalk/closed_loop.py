@@ -5,7 +5,9 @@ the base state estimator (IMU attitude and leg odometry, or the simulator's trut
 ``controller.base_state = "ground_truth"``), one slip predictor per foot and the
 :class:`~controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
 sensor readings, then one physics step, and returns both sides for logging. Ground truth
-never reaches the controller (except with the documented ``ground_truth`` base option).
+never reaches the controller, except where the closed loop injects it on purpose: the
+``ground_truth`` base option (development) and, in ``oracle`` mode, the truth as the
+reactions' estimate source (:class:`~slipwalk.oracle.OracleEstimates`).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from sim.readings import GroundTruth, SensorReading
 from sim.robot import RobotDescription
 from sim.world import World
 from slipwalk.errors import UserError
+from slipwalk.oracle import OracleEstimates
 from slipwalk.settings import Settings
 
 __all__ = ["ClosedLoop", "ControlInputs", "pack_true_state", "perturb_masses", "robot_model_of"]
@@ -191,11 +194,21 @@ class ClosedLoop:
         self.predictor_wrenches = np.zeros((2, 6))
         self.mode = s.reactions.mode
         if self.mode != "none":
+            reactions = s.reactions
+            if self.mode == "oracle":
+                # The truth leaves nothing to learn: no probe (it would ask a floor whose
+                # coefficient the oracle's cones already have).
+                reactions = replace(reactions, probe=replace(reactions.probe, enabled=False))
             self.walker.reactions = SlipReactions(
-                s.reactions, self.walker.pattern, s.gait.mu_nominal, s.sim.dt_physics
+                reactions, self.walker.pattern, s.gait.mu_nominal, s.sim.dt_physics
             )
-        self._margin = s.estimator.coefficient.margin
-        self._slip_speed = s.metrics.slip_speed
+        #: In oracle mode, the truth that replaces the predictors' estimates for the
+        #: reactions (the predictors still run and are logged).
+        self.oracle = (
+            OracleEstimates(self.world.floor, s.estimator.coefficient.margin, s.metrics.slip_speed)
+            if self.mode == "oracle"
+            else None
+        )
         self.estimates = {
             foot: FootEstimate(0, False, s.gait.mu_nominal, s.gait.mu_nominal)
             for foot in FOOT_NAMES
@@ -259,26 +272,14 @@ class ClosedLoop:
                 )
             else:
                 p.update(-w[0], -w[1], w[2], a[0], a[1])
-            e = self.estimates[FOOT_NAMES[i]]
-            e.state = p.state
-            e.slip_detected = p.slip_detected
-            if self.mode == "oracle":
-                # The truth in place of the predictor: the coefficient under the sole, a
-                # slip when the sole truly slides, tends-to-slip when the true ratio enters
-                # the margin below mu.
-                ft = self.truth.feet[i]
-                pos = ft.sole_position_in_world
-                mu = self.world.floor.mu_at(float(pos[0]), float(pos[1]))
-                if math.isfinite(mu):
-                    e.mu_c = mu
-                    e.mu_suf = mu - self._margin
-                sliding = ft.in_contact and ft.sliding_speed > self._slip_speed
-                ratio = ft.friction_ratio if ft.in_contact else 0.0
-                e.slip_detected = bool(sliding)
-                e.state = 2 if sliding else (1 if ratio > e.mu_suf else 0)
-            else:
+            if self.oracle is None:
+                e = self.estimates[FOOT_NAMES[i]]
+                e.state = p.state
+                e.slip_detected = p.slip_detected
                 e.mu_c = min(axis.f_c for axis in p.axes)
                 e.mu_suf = min(axis.f_suf for axis in p.axes)
+        if self.oracle is not None:
+            self.oracle.update(self.truth, self.estimates)
 
     def _model_wrenches(self) -> FloatArray:
         """Section 4.3's stand-in for the ankle sensors: the net contact force of the
