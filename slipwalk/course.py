@@ -13,7 +13,10 @@ Headline figures (``DIR/course.json``):
 * **mu_crit** per mode: the lowest grid mu that is crossed (the goal reached without a fall)
   in every seed, and every higher grid mu too (a monotone definition, so that one lucky mu
   below a failing one does not count); ``null`` when no grid mu qualifies;
-* the ratios mu_crit(slip_aware) / mu_crit(none) and slip_aware / oracle;
+* **mu_safe** per mode: the same with safe crossings only, those whose walk slid at most
+  ``course.max_slip_distance`` (crossing by sliding through does not count);
+* the ratios mu_crit(slip_aware) / mu_crit(none) and slip_aware / oracle, and the same for
+  mu_safe;
 * per (mode, mu): falls, crossings, walking speed, time to the goal, slip events and
   distance, prediction recall, precision, median lead time, false alarms per step,
   controller utilization, friction-estimate error;
@@ -156,7 +159,9 @@ def run_course(
         progress=progress,
         label="course",
     )
-    summary = course_summary(rows, modes, mu_grid)
+    summary = course_summary(
+        rows, modes, mu_grid, max_slip_distance=settings.course.max_slip_distance
+    )
     summary["course"] = {
         "vary": settings.course.vary,
         "modes": list(modes),
@@ -193,14 +198,26 @@ def mu_crit(crossed_by_mu: dict[float, bool]) -> float | None:
     return best
 
 
+def _safe(row: dict[str, Any], max_slip_distance: float) -> bool:
+    slip = row.get("slip_distance_m")
+    if not row.get("crossed") or slip is None or slip == "":
+        return False
+    return math.isfinite(float(slip)) and float(slip) <= max_slip_distance
+
+
 def course_summary(
-    rows: Sequence[dict[str, Any]], modes: Sequence[str], mu_grid: Sequence[float]
+    rows: Sequence[dict[str, Any]],
+    modes: Sequence[str],
+    mu_grid: Sequence[float],
+    *,
+    max_slip_distance: float = 0.25,
 ) -> dict[str, Any]:
     """Aggregate the per-run rows into the figures of ``course.json``."""
     per_mode: dict[str, Any] = {}
     for mode in modes:
         cells = []
         crossed_by_mu: dict[float, bool] = {}
+        safe_by_mu: dict[float, bool] = {}
         for mu in mu_grid:
             runs = [
                 r
@@ -214,8 +231,10 @@ def course_summary(
             ok = [r for r in runs if r["status"] == "ok"]
             falls = sum(bool(r["fell"]) for r in ok)
             crossed = sum(bool(r["crossed"]) for r in ok)
+            safe = sum(_safe(r, max_slip_distance) for r in ok)
             if not math.isnan(mu):
                 crossed_by_mu[mu] = bool(ok) and crossed == len(runs)
+                safe_by_mu[mu] = bool(ok) and safe == len(runs)
             cells.append(
                 {
                     "mu": None if math.isnan(mu) else mu,
@@ -223,6 +242,7 @@ def course_summary(
                     "errors": len(runs) - len(ok),
                     "falls": falls,
                     "crossed": crossed,
+                    "crossed_safely": safe,
                     "walking_speed_mps": _mean(r.get("walking_speed_mps") for r in ok),
                     "time_to_goal_s": _median(r.get("time_to_goal_s") for r in ok),
                     "slip_events": _mean(r.get("slip_events") for r in ok),
@@ -237,18 +257,18 @@ def course_summary(
             )
         per_mode[mode] = {
             "mu_crit": mu_crit(crossed_by_mu) if crossed_by_mu else None,
+            "mu_safe": mu_crit(safe_by_mu) if safe_by_mu else None,
             "grid": cells,
         }
     summary: dict[str, Any] = {"modes": per_mode}
 
-    def crit(m: str) -> float | None:
-        return per_mode.get(m, {}).get("mu_crit")
-
     ratios: dict[str, float | None] = {}
-    if crit("slip_aware") is not None and crit("none"):
-        ratios["mu_crit_slip_aware_over_none"] = crit("slip_aware") / crit("none")  # type: ignore[operator]
-    if crit("slip_aware") is not None and crit("oracle"):
-        ratios["mu_crit_slip_aware_over_oracle"] = crit("slip_aware") / crit("oracle")  # type: ignore[operator]
+    for key in ("mu_crit", "mu_safe"):
+        aware = per_mode.get("slip_aware", {}).get(key)
+        for other in ("none", "oracle"):
+            ref = per_mode.get(other, {}).get(key)
+            if aware is not None and ref:
+                ratios[f"{key}_slip_aware_over_{other}"] = aware / ref
     valid_grid = [m for m in mu_grid if not math.isnan(m)]
     if valid_grid and "none" in per_mode and "slip_aware" in per_mode:
         top = max(valid_grid)

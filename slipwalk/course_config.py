@@ -20,3 +20,10 @@ class CourseConfig:
         'generated patchwork\'s mu_range (its layout seeded by the run); "none": no grid',
     )
     patch_index: int = setting(0, unit="1", doc="the patch whose mu the grid sets", ge=0)
+    max_slip_distance: float = setting(
+        0.25,
+        unit="m",
+        doc="a crossing counts as safe (mu_safe) if its walk slid at most this far (the sum "
+        "over its slip events of the sole's sliding distance)",
+        ge=0.0,
+    )

@@ -135,3 +135,33 @@ def test_unknown_mode_is_a_user_error(tmp_path: Path) -> None:
             settings, tmp_path, modes=["fast"], mu_grid=[0.1], seeds=[0], jobs=1, progress=False
         )
     assert os.path.isdir(tmp_path)
+
+
+def test_mu_safe_counts_only_crossings_without_a_long_slide() -> None:
+    """A crossing that slid past course.max_slip_distance is a crossing, not a safe one: the
+    plain walker that slides through a low patch has a low mu_crit and a higher mu_safe."""
+
+    def row(mode, mu, seed, crossed, slip):
+        return {
+            "mode": mode,
+            "mu": mu,
+            "seed": seed,
+            "status": "ok",
+            "fell": not crossed,
+            "crossed": crossed,
+            "slip_distance_m": slip,
+        }
+
+    grid = [0.05, 0.1, 0.2, 0.8]
+    # none crosses from 0.1 up but slides 0.5 m at 0.1 and 0.2; slip_aware crosses from 0.1
+    # sliding 0.1 m (and 0.3 m in one seed at 0.1).
+    rows = [row("none", mu, s, mu >= 0.1, 0.5 if mu < 0.8 else 0.0) for mu in grid for s in (0, 1)]
+    rows += [row("slip_aware", mu, s, mu >= 0.1, 0.1) for mu in grid for s in (0, 1)]
+    rows[-5]["slip_distance_m"] = 0.3  # slip_aware, mu 0.1, seed 1
+    summary = course_summary(rows, ["none", "slip_aware"], grid, max_slip_distance=0.25)
+    none, aware = summary["modes"]["none"], summary["modes"]["slip_aware"]
+    assert none["mu_crit"] == 0.1 and none["mu_safe"] == 0.8
+    assert aware["mu_crit"] == 0.1 and aware["mu_safe"] == 0.2
+    assert [c["crossed_safely"] for c in aware["grid"]] == [0, 1, 2, 2]
+    head = summary["headline"]
+    assert head["mu_safe_slip_aware_over_none"] == pytest.approx(0.25)
