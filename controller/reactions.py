@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controller.friction_probe import FrictionProbe
 from controller.preview import ComState
 from controller.reactions_config import ReactionsConfig
 from controller.robot_model import FOOT_NAMES
@@ -94,9 +95,17 @@ class SlipReactions:
         self._stance_before: tuple[str, ...] = FOOT_NAMES
         self.governor: SlipGovernor | None = None
         self.check: PlanCheck | None = None
+        self.probe: FrictionProbe | None = None
         if self.mode != "none":
             self.governor = SlipGovernor(pattern.plan, config.governor)
             self.check = PlanCheck(pattern, self.governor, config.plan_check)
+            if config.probe.enabled:
+                self.probe = FrictionProbe(config.probe)
+
+    @property
+    def internal_force(self) -> tuple[str, float] | None:
+        """This tick's internal force pair for the QP (the friction probe's), or None."""
+        return None if self.probe is None else self.probe.internal_force
 
     @property
     def sigma(self) -> float:
@@ -110,6 +119,7 @@ class SlipReactions:
         estimates: Mapping[str, FootEstimate],
         com_position: np.ndarray,
         com_velocity: np.ndarray,
+        loads: np.ndarray | None = None,
     ) -> dict[str, float]:
         """React to this tick's estimates; returns the coefficient of each foot for the QP.
 
@@ -118,6 +128,8 @@ class SlipReactions:
             stance: Feet in contact this tick (the walker's decision).
             estimates: Per foot, the predictor's (or the oracle's) view.
             com_position, com_velocity: Estimated CoM (world; x, y used) for re-anchoring.
+            loads: The ankle sensors' normal loads (N), ``FOOT_NAMES`` order, for the
+                friction probe (:attr:`internal_force`); without them it does not probe.
         """
         if self.governor is None or self.check is None:
             return self.mu
@@ -131,6 +143,8 @@ class SlipReactions:
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
+        if self.probe is not None and loads is not None:
+            self.probe.update(t, stance, loads, estimates, self.mu)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
 

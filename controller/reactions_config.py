@@ -35,6 +35,7 @@ __all__ = [
     "GovernorConfig",
     "PlanCheckConfig",
     "PlanCheckWindow",
+    "ProbeConfig",
     "ReactionsConfig",
     "ReactionsFile",
     "SlipReactionConfig",
@@ -253,6 +254,74 @@ class SlipReactionConfig:
 
 
 @config_section
+class ProbeConfig:
+    r"""The friction probe: ask a new foot's floor, in double support, for what the coming
+    single support needs (:mod:`controller.friction_probe`).
+
+    While both feet are down, an internal force pair (zero net force and moment, so the CoM
+    does not feel it) takes the foot that has just landed to a tangential ratio
+    :math:`|F_t| / F_N` = ``ratio`` while the other foot, on ground already walked on, holds
+    it back. Either the new foot holds (the predictor's static estimate rises to the ratio:
+    Step 4, Eqs. 53-57) or it slips a little while the robot still stands on the other foot
+    (the predictor detects it and its Coulomb estimate drops to the floor's: Step 5,
+    Eqs. 58-61), and the reactions act before the new foot carries the robot alone.
+    """
+
+    enabled: bool = setting(
+        False, unit="-", doc="probe each new foot in double support (slip_aware mode only)"
+    )
+    ratio: float = setting(
+        0.18,
+        unit="1",
+        doc="the tangential ratio the probe takes the new foot to: what a single support of "
+        "the gait needs (the brisk gait's stance foot: median 0.09, p95 0.16)",
+        gt=0.0,
+        le=1.0,
+    )
+    min_load: float = setting(
+        150.0,
+        unit="N",
+        doc="each foot carries at least this (ankle sensor) while the probe acts",
+        gt=0.0,
+    )
+    settle_time: float = setting(
+        0.03,
+        unit="s",
+        doc="the probe starts this long after the new foot has become a stance foot (>= the "
+        "predictor's contact_settle_time: the touch-down transient is over)",
+        ge=0.0,
+    )
+    ramp_time: float = setting(
+        0.025,
+        unit="s",
+        doc="the pair rises from 0 to its full ratio over this time (a slow push slips at the "
+        "floor's friction, not past it), and falls back over the same time",
+        gt=0.0,
+    )
+    hold_time: float = setting(
+        0.015,
+        unit="s",
+        doc="the full ratio is held this long before the foot counts as holding",
+        ge=0.0,
+    )
+    other_share: float = setting(
+        0.5,
+        unit="1",
+        doc="the pair never takes the other foot beyond this share of its own cone "
+        "(its ratio <= other_share * mu_QP)",
+        gt=0.0,
+        le=1.0,
+    )
+    cone_headroom: float = setting(
+        1.5,
+        unit="1",
+        doc="while it probes, the new foot's cone in the QP is at least cone_headroom * ratio "
+        "(the floor is asked, not the estimate)",
+        ge=1.0,
+    )
+
+
+@config_section
 class ReactionsConfig:
     """Reactions of the walker to predicted slip (``[reactions]``)."""
 
@@ -280,6 +349,9 @@ class ReactionsConfig:
     )
     governor: GovernorConfig = setting(
         default_factory=GovernorConfig, unit="-", doc="the slip governor (slow-down level)"
+    )
+    probe: ProbeConfig = setting(
+        default_factory=ProbeConfig, unit="-", doc="the friction probe in double support"
     )
     plan_check: PlanCheckConfig = setting(
         default_factory=PlanCheckConfig,

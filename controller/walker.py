@@ -98,6 +98,8 @@ class WalkerOutput:
         zmp_command_in_world: The ZMP commanded by the DCM feedback (x, y) (m).
         zmp_measured_in_world: ZMP from the ankle sensors (x, y) (m); NaN when unloaded.
         mu: Friction coefficient used for each foot.
+        internal_force: The internal force pair asked of the QP: (foot, magnitude in N),
+            or None (:mod:`controller.friction_probe`).
     """
 
     torques: FloatArray
@@ -108,6 +110,7 @@ class WalkerOutput:
     zmp_command_in_world: FloatArray
     zmp_measured_in_world: FloatArray
     mu: dict[str, float]
+    internal_force: tuple[str, float] | None = None
 
 
 class Walker:
@@ -247,8 +250,13 @@ class Walker:
         self._stance = stance = self._contacts(sample, loads)
         self._measured_zmp(reading)
         if self.reactions is not None and estimates is not None:
-            mu = self.reactions.update(sample.t, stance, estimates, m.com, m.com_velocity)
+            mu = self.reactions.update(
+                sample.t, stance, estimates, m.com, m.com_velocity, loads=loads
+            )
+            internal_force = self.reactions.internal_force
             sample = self.pattern.sample  # a re-anchoring refreshes the references
+        else:
+            internal_force = None
 
         # Horizontal CoM: DCM feedback around the preview reference.
         w = self.omega
@@ -303,6 +311,7 @@ class Walker:
                 trunk_angular_acceleration=trunk_acc,
                 posture_acceleration=posture,
                 swing_acceleration=swing_acc,
+                internal_force=internal_force,
             )
         )
         return WalkerOutput(
@@ -314,4 +323,5 @@ class Walker:
             zmp_command_in_world=self._zmp_cmd,
             zmp_measured_in_world=self._zmp_meas,
             mu=dict(mu_used),
+            internal_force=internal_force,
         )

@@ -88,6 +88,14 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
             c(f"{f}.wrench", (6,), "f4", "N, N m", "ankle F/T: foot on leg, foot frame"),
             c(f"{f}.foot_accel", (3,), "f4", "m/s^2", "foot accelerometer, foot frame"),
             c(f"{f}.mu_qp", (), "f4", "1", "friction coefficient given to the QP"),
+            c(
+                f"{f}.probe_force",
+                (),
+                "f4",
+                "N",
+                "friction probe: the internal force pair's magnitude on this foot when it is "
+                "the probed one (0 otherwise)",
+            ),
             c(f"{f}.qp_force", (3,), "f4", "N", "QP contact force (sum of corners), world"),
             c(
                 f"{f}.qp_cone_margin",
@@ -201,6 +209,8 @@ class _Logger:
             b[f"{f}.foot_accel"][k] = reading.foot_specific_force_in_foot[i]
             mu = out.mu[f]
             b[f"{f}.mu_qp"][k] = mu
+            pair = out.internal_force
+            b[f"{f}.probe_force"][k] = pair[1] if pair is not None and pair[0] == f else 0.0
             forces = qp.forces.get(f)
             if forces is not None:
                 b[f"{f}.qp_force"][k] = forces.sum(axis=0)
@@ -307,6 +317,11 @@ def run_walk(
                 "plan_checks": 0 if reactions is None else reactions.plan_checks,
                 "plan_stops": 0 if reactions is None else reactions.stops,
             }
+            probe = None if reactions is None else reactions.probe
+            for outcome in ("held", "slipped", "cut"):
+                counts[f"probes_{outcome}"] = (
+                    0 if probe is None else sum(r.outcome == outcome for r in probe.records)
+                )
             loop.close()
     log = read_run_log(out / "log")
     metrics = walk_metrics(log, settings, wall_seconds=wall, qp_failures=qp_failures)
@@ -351,6 +366,13 @@ def walk_metrics(
         loaded = st & (fn > 1.0)
         stance_ticks += int(np.count_nonzero(loaded))
         leave += int(np.count_nonzero(loaded & (ftan > mu * fn * (1 + 1e-6))))
+    # The friction probe: how far the probed feet slid while the pair was on.
+    probe_slip = 0.0
+    for f in FOOT_NAMES:
+        if f"{f}.probe_force" in log:
+            on = log[f"{f}.probe_force"] > 0.0
+            probe_slip += float(np.sum(log[f"{f}.sliding_speed"][on].astype(np.float64)))
+    probe_slip *= settings.sim.dt_physics
     margins = np.concatenate([log[f"{f}.qp_cone_margin"] for f in FOOT_NAMES])
     margins = margins[np.isfinite(margins)]
     # Single support: one foot on the ground for the controller (the plan's phase can say
@@ -383,8 +405,12 @@ def walk_metrics(
         else None,
         "tick_us_median": float(np.median(control)) if len(control) else None,
         "tick_us_p99": float(np.percentile(control, 99)) if len(control) else None,
+        "tick_us_max": float(np.max(control)) if len(control) else None,
+        # The 1 kHz budget: control ticks (without the physics step) longer than 1 ms.
+        "ticks_over_1ms": int(np.count_nonzero(control > 1000.0)),
         "physics_us_median": float(np.median(log["physics_us"])) if len(control) else None,
         "real_time_factor": sim_time / wall_seconds if wall_seconds > 0 else None,
+        "probe_slip_distance_m": probe_slip,
         "qp_cone_violations": int(np.count_nonzero(margins < -1e-3)),
         "qp_cone_min_margin_n": float(margins.min()) if margins.size else None,
         "sim_force_outside_cone_share": leave / stance_ticks if stance_ticks else None,

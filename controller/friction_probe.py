@@ -1,0 +1,191 @@
+r"""The friction probe: ask a new foot's floor for what the coming single support needs, while
+the other foot still carries the robot on ground already walked on.
+
+The paper's estimator (Hashlamon et al. 2015, section 5.2) learns an upper bound on friction
+only from a slip (Step 5, Eqs. 58-61) and a lower bound from every sticking sample (Step 4,
+Eqs. 53-57). A walker that waits for its stance foot to slip learns the floor at full speed,
+in single support, where a slip costs the most. In double support a slip is cheap: the
+other foot holds the robot. :class:`FrictionProbe` uses that phase. Once the foot that has
+just landed carries a settled load, it asks the QP for an internal force pair between the two
+feet (:func:`controller.wbc.internal_force_pair`: zero net force and moment, so the CoM does
+not feel it) that raises the new foot's tangential ratio :math:`|F_t|/F_N` smoothly to
+``ratio``, what a single support of the gait needs, holds it for ``hold_time`` and releases
+it. Either the foot holds, and the predictor's static estimate rises to that ratio, or it
+slips a little, the predictor's detector fires (section 4.1) and its Coulomb estimate drops
+to the floor's; the probe lets go at once and the reactions (tightened cones, slower steps)
+act before the new foot carries the robot alone.
+
+The pair never takes the other foot beyond ``other_share`` of its own cone; while it probes,
+the new foot's cone in the QP is raised to ``cone_headroom * ratio`` if it was lower (the
+probe asks the floor, not the current estimate: after a slippery patch this is how a better
+floor is found again within a step). The probe needs nothing but the robot's own sensors: the
+ankle loads, and the predictor's detector.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, MutableMapping
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from controller.reactions_config import ProbeConfig
+from controller.robot_model import FOOT_NAMES
+
+__all__ = ["FrictionProbe", "ProbeOutcome", "ProbeRecord"]
+
+logger = logging.getLogger(__name__)
+
+ProbeOutcome = Literal["held", "slipped", "cut"]
+_Phase = Literal["idle", "wait", "rise", "hold", "fall", "done"]
+
+
+class _Detection(Protocol):
+    @property
+    def slip_detected(self) -> bool: ...
+
+
+@dataclass(frozen=True)
+class ProbeRecord:
+    """One probe, for the metrics.
+
+    Attributes:
+        foot: The probed foot.
+        t_start: When the pair started to rise (s).
+        t_end: When it ended: held, slipped, or cut short by the end of the double support (s).
+        outcome: ``"held"``, ``"slipped"`` or ``"cut"``.
+        ratio_reached: The largest ratio the pair asked of the foot (1).
+    """
+
+    foot: str
+    t_start: float
+    t_end: float
+    outcome: ProbeOutcome
+    ratio_reached: float
+
+
+class FrictionProbe:
+    """The probe's state machine, one call per control tick (see the module docstring).
+
+    Args:
+        config: ``[reactions.probe]``.
+    """
+
+    def __init__(self, config: ProbeConfig) -> None:
+        self.config = config
+        self.records: list[ProbeRecord] = []
+        #: This tick's pair: (probed foot, magnitude in N), or None.
+        self.internal_force: tuple[str, float] | None = None
+        self._phase: _Phase = "idle"
+        self._foot = ""
+        self._t_land = 0.0
+        self._t_phase = 0.0
+        self._t_start = 0.0
+        self._level = 0.0
+        self._fall_from = 0.0
+        self._ratio_reached = 0.0
+        self._stance_before: tuple[str, ...] = FOOT_NAMES
+
+    @property
+    def active(self) -> bool:
+        """The pair is on (rising, held or falling)."""
+        return self._phase in ("rise", "hold", "fall")
+
+    @property
+    def foot(self) -> str:
+        """The foot being probed (or last probed)."""
+        return self._foot
+
+    def update(
+        self,
+        t: float,
+        stance: tuple[str, ...],
+        loads: npt.NDArray[np.float64],
+        estimates: Mapping[str, _Detection],
+        mu: MutableMapping[str, float],
+    ) -> tuple[str, float] | None:
+        """Advance one tick; returns the internal force pair for the QP (or None).
+
+        Args:
+            t: Time (s).
+            stance: The feet the QP treats as in contact this tick.
+            loads: Ankle sensors' normal loads (N), in ``FOOT_NAMES`` order.
+            estimates: The predictor's view of each foot (its ``slip_detected``).
+            mu: Each foot's coefficient for the QP; the probed foot's is raised to
+                ``cone_headroom * ratio`` while the pair is on.
+        """
+        cfg = self.config
+        landed = [f for f in stance if f not in self._stance_before]
+        self._stance_before = stance
+        if len(stance) != 2:
+            if self.active:
+                self._finish(t, "cut")
+            self._phase = "idle"
+            self.internal_force = None
+            return None
+        if landed and len(landed) == 1:
+            if self.active:
+                self._finish(t, "cut")
+            self._phase, self._foot, self._t_land = "wait", landed[0], t
+        if self._phase in ("idle", "done"):
+            self.internal_force = None
+            return None
+
+        foot = self._foot
+        other = "right" if foot == "left" else "left"
+        load_new = float(loads[FOOT_NAMES.index(foot)])
+        load_other = float(loads[FOOT_NAMES.index(other)])
+        loaded = load_new >= cfg.min_load and load_other >= cfg.min_load
+        if self._phase == "wait":
+            if t - self._t_land < cfg.settle_time or not loaded:
+                self.internal_force = None
+                return None
+            self._phase, self._t_phase, self._t_start = "rise", t, t
+            self._ratio_reached = 0.0
+        elif estimates[foot].slip_detected:  # let go at once: the slip is cheap if short
+            self._finish(t, "slipped")
+            self._phase = "done"
+            self.internal_force = None
+            return None
+        elif not loaded and self._phase != "fall":  # the double support ends first
+            self._finish(t, "cut")
+            self._fall(t)
+
+        ramp = cfg.ramp_time
+        if self._phase == "rise":
+            self._level = min(1.0, (t - self._t_phase) / ramp)
+            if self._level >= 1.0:
+                self._phase, self._t_phase = "hold", t
+        elif self._phase == "hold":
+            self._level = 1.0
+            if t - self._t_phase >= cfg.hold_time:
+                self._finish(t, "held")
+                self._fall(t)
+        if self._phase == "fall":
+            self._level = self._fall_from * (1.0 - (t - self._t_phase) / ramp)
+            if self._level <= 0.0:
+                self._phase = "done"
+                self.internal_force = None
+                return None
+        full = min(cfg.ratio * max(load_new, 0.0), cfg.other_share * mu[other] * load_other)
+        magnitude = self._level * max(full, 0.0)
+        if self._phase in ("rise", "hold"):
+            self._ratio_reached = max(self._ratio_reached, magnitude / max(load_new, 1e-9))
+        mu[foot] = max(mu[foot], cfg.cone_headroom * cfg.ratio)
+        self.internal_force = (foot, magnitude) if magnitude > 0.0 else None
+        return self.internal_force
+
+    def _fall(self, t: float) -> None:
+        self._phase, self._t_phase, self._fall_from = "fall", t, self._level
+
+    def _finish(self, t: float, outcome: ProbeOutcome) -> None:
+        if self._phase not in ("rise", "hold"):
+            return
+        self.records.append(
+            ProbeRecord(self._foot, self._t_start, t, outcome, float(self._ratio_reached))
+        )
+        if outcome == "slipped":
+            logger.info("t = %.3f s: the %s foot slipped under the probe", t, self._foot)

@@ -1,0 +1,93 @@
+"""The friction probe's state machine (controller/friction_probe.py) on scripted ticks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from controller.friction_probe import FrictionProbe
+from controller.reactions_config import ProbeConfig
+
+DT = 1e-3
+CFG = ProbeConfig(enabled=True, ratio=0.2, settle_time=0.03, ramp_time=0.02, hold_time=0.01)
+
+
+@dataclass
+class Det:
+    slip_detected: bool = False
+
+
+def run(probe: FrictionProbe, ticks: int, t0: float, stance, loads, slip_at=None):
+    """Tick the probe; returns the times, magnitudes and the new foot's mu per tick."""
+    out = []
+    for k in range(ticks):
+        t = t0 + k * DT
+        det = {"left": Det(), "right": Det(slip_at is not None and t >= slip_at - 1e-12)}
+        mu = {"left": 0.8, "right": 0.05}
+        pair = probe.update(t, stance, np.asarray(loads, dtype=float), det, mu)
+        out.append((t, 0.0 if pair is None else pair[1], mu["right"], pair))
+    return out
+
+
+def test_a_new_foot_is_pushed_to_the_ratio_then_released() -> None:
+    probe = FrictionProbe(CFG)
+    run(probe, 5, 0.0, ("left",), (1000.0, 0.0))  # single support: nothing
+    ticks = run(probe, 200, 0.005, ("left", "right"), (500.0, 400.0))
+    t = np.array([x[0] for x in ticks]) - 0.005
+    mag = np.array([x[1] for x in ticks])
+    # Nothing during the settle time, a linear rise over ramp_time to ratio * load of the
+    # new foot (the right, 400 N), the hold, a linear fall, nothing after.
+    assert np.all(mag[t < CFG.settle_time - 1e-9] == 0.0)
+    assert mag.max() == pytest.approx(CFG.ratio * 400.0)
+    start = t[np.argmax(mag > 0.0)] - DT  # the tick the rise starts from (at level 0)
+    assert CFG.settle_time - 1e-9 <= start <= CFG.settle_time + DT + 1e-9
+    rising = (t > start) & (t < start + CFG.ramp_time - 1e-9)
+    np.testing.assert_allclose(
+        mag[rising], CFG.ratio * 400.0 * (t[rising] - start) / CFG.ramp_time, atol=1e-6
+    )
+    end = CFG.settle_time + 2 * CFG.ramp_time + CFG.hold_time
+    assert np.all(mag[t > end + 2 * DT] == 0.0)
+    assert all(x[3] is None or x[3][0] == "right" for x in ticks)
+    # While the pair is on, the new foot's cone is opened to cone_headroom * ratio.
+    on = mag > 0.0
+    assert np.all(np.array([x[2] for x in ticks])[on] >= CFG.cone_headroom * CFG.ratio - 1e-12)
+    assert [r.outcome for r in probe.records] == ["held"]
+    assert probe.records[0].ratio_reached == pytest.approx(CFG.ratio)
+
+
+def test_a_detected_slip_ends_the_probe_at_once() -> None:
+    probe = FrictionProbe(CFG)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    ticks = run(probe, 100, 0.002, ("left", "right"), (500.0, 400.0), slip_at=0.045)
+    t = np.array([x[0] for x in ticks])
+    mag = np.array([x[1] for x in ticks])
+    assert mag[t < 0.045 - 1e-9].max() > 0.0
+    assert np.all(mag[t >= 0.045 - 1e-12] == 0.0)
+    (record,) = probe.records
+    assert record.outcome == "slipped"
+    assert 0.0 < record.ratio_reached < CFG.ratio
+
+
+def test_the_other_foot_is_never_asked_beyond_its_share_of_its_cone() -> None:
+    cfg = replace(CFG, other_share=0.5)
+    probe = FrictionProbe(cfg)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    # The old foot (left, mu 0.8 in these ticks) carries only 160 N: at most 0.5 * 0.8 * 160
+    # = 64 N, below the 0.2 * 900 N the new foot would take.
+    ticks = run(probe, 100, 0.002, ("left", "right"), (160.0, 900.0))
+    assert max(x[1] for x in ticks) == pytest.approx(64.0)
+    assert probe.records[0].ratio_reached == pytest.approx(64.0 / 900.0)
+
+
+def test_no_probe_without_a_landing_or_below_the_load() -> None:
+    probe = FrictionProbe(CFG)
+    # Both feet down from the start: no foot is new.
+    assert all(x[3] is None for x in run(probe, 100, 0.0, ("left", "right"), (500.0, 500.0)))
+    probe = FrictionProbe(CFG)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    # The new foot never carries min_load: no pair.
+    ticks = run(probe, 100, 0.002, ("left", "right"), (1000.0, CFG.min_load - 1.0))
+    assert all(x[3] is None for x in ticks)
+    assert probe.records == []
