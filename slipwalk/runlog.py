@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.errors import InputFileError
+from slipwalk.outputs import write_text_atomic
 
 __all__ = ["Column", "RunLogWriter", "read_run_log", "read_schema"]
 
@@ -85,7 +86,7 @@ class RunLogWriter:
                 for c in columns
             ],
         }
-        (self.folder / SCHEMA).write_text(json.dumps(schema, indent=1) + "\n")
+        write_text_atomic(self.folder / SCHEMA, json.dumps(schema, indent=1) + "\n")
 
     @property
     def buffers(self) -> Mapping[str, npt.NDArray[Any]]:

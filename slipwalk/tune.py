@@ -91,7 +91,7 @@ from typing import TYPE_CHECKING, Any
 
 from slipwalk.config import dump_toml, load_config, parse_override
 from slipwalk.errors import ConfigError, SlipwalkError, UserError
-from slipwalk.outputs import prepare_out_dir, write_json
+from slipwalk.outputs import prepare_out_dir, write_json, write_text_atomic
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, run_jobs
 from slipwalk.progress import ProgressBar
 from slipwalk.settings import Settings
@@ -914,7 +914,7 @@ def export(
         text = tuned_toml(
             out, setup.courses[0], setup.overrides, chosen, setup.space.slip_tolerance
         )
-        (out / "tuned.toml").write_text(text)
+        write_text_atomic(out / "tuned.toml", text)
     else:
         stale = out / "tuned.toml"
         if stale.exists():
