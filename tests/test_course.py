@@ -94,18 +94,22 @@ def test_mu_crit_is_monotone() -> None:
     assert mu_crit({0.05: True, 0.1: True}) == 0.05
 
 
+def _row(mode: str, mu: float, seed: int, crossed: bool, **metrics: float) -> dict:
+    """A finished run's row of runs.csv, as course_summary reads it."""
+    return {
+        "mode": mode,
+        "mu": mu,
+        "seed": seed,
+        "status": "ok",
+        "fell": not crossed,
+        "crossed": crossed,
+        **metrics,
+    }
+
+
 def test_headline_ratios() -> None:
     def row(mode, mu, seed, crossed, speed=0.4):
-        return {
-            "mode": mode,
-            "mu": mu,
-            "seed": seed,
-            "status": "ok",
-            "fell": not crossed,
-            "crossed": crossed,
-            "walking_speed_mps": speed,
-            "false_alarms_per_step": 0.1,
-        }
+        return _row(mode, mu, seed, crossed, walking_speed_mps=speed, false_alarms_per_step=0.1)
 
     rows = [row("none", mu, s, mu >= 0.2) for mu in (0.05, 0.1, 0.2, 0.8) for s in (0, 1)]
     rows += [
@@ -142,15 +146,7 @@ def test_mu_safe_counts_only_crossings_without_a_long_slide() -> None:
     plain walker that slides through a low patch has a low mu_crit and a higher mu_safe."""
 
     def row(mode, mu, seed, crossed, slip):
-        return {
-            "mode": mode,
-            "mu": mu,
-            "seed": seed,
-            "status": "ok",
-            "fell": not crossed,
-            "crossed": crossed,
-            "slip_distance_m": slip,
-        }
+        return _row(mode, mu, seed, crossed, slip_distance_m=slip)
 
     grid = [0.05, 0.1, 0.2, 0.8]
     # none crosses from 0.1 up but slides 0.5 m at 0.1 and 0.2; slip_aware crosses from 0.1
