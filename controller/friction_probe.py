@@ -10,7 +10,12 @@ just landed carries a settled load, it asks the QP for an internal force pair be
 feet (:func:`controller.wbc.internal_force_pair`: zero net force and moment, so the CoM does
 not feel it) that raises the new foot's tangential ratio :math:`|F_t|/F_N` smoothly to
 ``ratio``, what a single support of the gait needs, holds it for ``hold_time`` and releases
-it. Either the foot holds, and the predictor's static estimate rises to that ratio, or it
+it. The same pair moves the new foot's centre of pressure ``cop_shift`` forward (and the
+other foot's back), so that the probe leans on the part of the sole farthest from the ground
+already walked on, the toe, where the single support will lean last: a foot that lands
+across the edge of a slippery patch, heel on the old floor, is asked about the new floor,
+not about its heel. Either the foot holds, and the predictor's static estimate rises to that
+ratio, or it
 slips a little, the predictor's detector fires (section 4.1) and its Coulomb estimate drops
 to the floor's; the probe lets go at once and the reactions (tightened cones, slower steps)
 act before the new foot carries the robot alone.
@@ -56,7 +61,9 @@ class ProbeRecord:
         foot: The probed foot.
         t_start: When the pair started to rise (s).
         t_end: When it ended: held, slipped, or cut short by the end of the double support (s).
-        outcome: ``"held"``, ``"slipped"`` or ``"cut"``.
+        outcome: ``"held"`` (the full ratio, no slip), ``"slipped"`` (the detector fired),
+            or ``"cut"`` (the double support ended first, or the other foot's share capped
+            the pair below the ratio).
         ratio_reached: The largest ratio the pair asked of the foot (1).
     """
 
@@ -77,8 +84,8 @@ class FrictionProbe:
     def __init__(self, config: ProbeConfig) -> None:
         self.config = config
         self.records: list[ProbeRecord] = []
-        #: This tick's pair: (probed foot, magnitude in N), or None.
-        self.internal_force: tuple[str, float] | None = None
+        #: This tick's pair: (probed foot, force in N, couple in N m), or None.
+        self.internal_force: tuple[str, float, float] | None = None
         self._phase: _Phase = "idle"
         self._foot = ""
         self._t_land = 0.0
@@ -106,7 +113,7 @@ class FrictionProbe:
         loads: npt.NDArray[np.float64],
         estimates: Mapping[str, _Detection],
         mu: MutableMapping[str, float],
-    ) -> tuple[str, float] | None:
+    ) -> tuple[str, float, float] | None:
         """Advance one tick; returns the internal force pair for the QP (or None).
 
         Args:
@@ -162,7 +169,9 @@ class FrictionProbe:
         elif self._phase == "hold":
             self._level = 1.0
             if t - self._t_phase >= cfg.hold_time:
-                self._finish(t, "held")
+                # Held, if the pair did ask the full ratio (the other foot's share may cap it).
+                asked_all = self._ratio_reached >= (1.0 - 1e-6) * cfg.ratio
+                self._finish(t, "held" if asked_all else "cut")
                 self._fall(t)
         if self._phase == "fall":
             self._level = self._fall_from * (1.0 - (t - self._t_phase) / ramp)
@@ -175,7 +184,8 @@ class FrictionProbe:
         if self._phase in ("rise", "hold"):
             self._ratio_reached = max(self._ratio_reached, magnitude / max(load_new, 1e-9))
         mu[foot] = max(mu[foot], cfg.cone_headroom * cfg.ratio)
-        self.internal_force = (foot, magnitude) if magnitude > 0.0 else None
+        couple = self._level * cfg.cop_shift * max(0.0, min(load_new, load_other))
+        self.internal_force = (foot, magnitude, couple) if magnitude > 0.0 else None
         return self.internal_force
 
     def _fall(self, t: float) -> None:

@@ -103,7 +103,7 @@ class SlipReactions:
                 self.probe = FrictionProbe(config.probe)
 
     @property
-    def internal_force(self) -> tuple[str, float] | None:
+    def internal_force(self) -> tuple[str, float, float] | None:
         """This tick's internal force pair for the QP (the friction probe's), or None."""
         return None if self.probe is None else self.probe.internal_force
 
@@ -143,10 +143,16 @@ class SlipReactions:
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
+        probe_slipped = False
         if self.probe is not None and loads is not None:
+            n_records = len(self.probe.records)
             self.probe.update(t, stance, loads, estimates, self.mu)
+            new = self.probe.records[n_records:]
+            probe_slipped = any(r.outcome == "slipped" for r in new)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
+        if probe_slipped:  # the new foot slipped under the probe: a slip, not a flag to debounce
+            self.governor.attack(t, slipping=True)
 
         # Immediate reaction to a stance foot that starts slipping.
         for foot in FOOT_NAMES:
@@ -171,7 +177,9 @@ class SlipReactions:
         self._stance_before = stance
         mu_low = min(estimates[f].mu_c for f in stance) if stance else self.mu_nominal
         moved = abs(mu_low - self._last_check_mu) > cfg.check_mu_change
-        if touchdown or (moved and t - self._last_check_t >= cfg.check_interval):
+        # A probe that slipped has just measured the new floor, while the other foot still
+        # holds the robot: check the plan against it now, not check_interval later.
+        if touchdown or probe_slipped or (moved and t - self._last_check_t >= cfg.check_interval):
             self._check(t, estimates, stance)
         return self.mu
 

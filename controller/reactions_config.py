@@ -312,6 +312,14 @@ class ProbeConfig:
         gt=0.0,
         le=1.0,
     )
+    cop_shift: float = setting(
+        0.10,
+        unit="m",
+        doc="the pair also moves the new foot's centre of pressure this far forward (away "
+        "from the other foot; the other foot's as far back, at most): the probe leans on the "
+        "toe, the part of the sole farthest from known ground (0: at the sole's centre)",
+        ge=0.0,
+    )
     cone_headroom: float = setting(
         1.5,
         unit="1",

@@ -478,15 +478,9 @@ class SlipGovernor:
         cfg = self._config
         if flagged:
             self._t_last_flag = t
-            if not triggered or t - self._t_last_attack < self._attack_interval:
+            if not triggered:
                 return False
-            self._t_last_attack = t  # an attack at sigma_min still restarts the interval
-            factor = cfg.slip_attack_factor if slipping else cfg.attack_factor
-            level = max(cfg.sigma_min, self._level * factor)
-            if level == self._level:
-                return False
-            self._level = level
-            return self._refresh(t, "slip_attack" if slipping else "attack")
+            return self.attack(t, slipping)
         if (
             self._level < 1.0
             and t - self._t_last_flag >= self._release_time
@@ -500,6 +494,27 @@ class SlipGovernor:
             self._t_last_release = t
             return self._refresh(t, "release")
         return False
+
+    def attack(self, t: float, slipping: bool) -> bool:
+        """Lower the level now, by ``slip_attack_factor`` (a slip) or ``attack_factor``, at
+        most once per ``attack_interval`` (what :meth:`update` does once a flag has lasted
+        ``trigger_time``; called directly for evidence that needs no debounce, such as a
+        friction probe that slipped).
+
+        Returns:
+            True if the effective level changed (the plan was edited).
+        """
+        if t - self._t_last_attack < self._attack_interval:
+            return False
+        self._t_last_flag = max(self._t_last_flag, t)
+        self._t_last_attack = t  # an attack at sigma_min still restarts the interval
+        cfg = self._config
+        factor = cfg.slip_attack_factor if slipping else cfg.attack_factor
+        level = max(cfg.sigma_min, self._level * factor)
+        if level == self._level:
+            return False
+        self._level = level
+        return self._refresh(t, "slip_attack" if slipping else "attack")
 
     def set_ceiling(self, t: float, ceiling: float) -> bool:
         """Set the level allowed by the plan check (clipped to [sigma_min, 1]).

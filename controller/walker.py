@@ -98,8 +98,8 @@ class WalkerOutput:
         zmp_command_in_world: The ZMP commanded by the DCM feedback (x, y) (m).
         zmp_measured_in_world: ZMP from the ankle sensors (x, y) (m); NaN when unloaded.
         mu: Friction coefficient used for each foot.
-        internal_force: The internal force pair asked of the QP: (foot, magnitude in N),
-            or None (:mod:`controller.friction_probe`).
+        internal_force: The internal pair asked of the QP: (foot, force in N, couple in
+            N m), or None (:mod:`controller.friction_probe`).
     """
 
     torques: FloatArray
@@ -110,7 +110,7 @@ class WalkerOutput:
     zmp_command_in_world: FloatArray
     zmp_measured_in_world: FloatArray
     mu: dict[str, float]
-    internal_force: tuple[str, float] | None = None
+    internal_force: tuple[str, float, float] | None = None
 
 
 class Walker:

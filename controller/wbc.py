@@ -90,34 +90,57 @@ def friction_cone_rows(mu: float, facets: int) -> FloatArray:
 
 
 def internal_force_pair(
-    model: RobotModel, foot: str, magnitude: float
+    model: RobotModel, foot: str, magnitude: float, couple: float = 0.0
 ) -> tuple[FloatArray, FloatArray]:
-    r"""An internal force pair between the two feet: the corner forces (4, 3) of ``foot`` and
+    r"""An internal wrench pair between the two feet: the corner forces (4, 3) of ``foot`` and
     of the other foot, in world axes (N), forces of the floor on the robot.
 
-    The floor pushes ``foot`` with ``magnitude`` towards the other foot and the other foot
-    back, each force shared equally by the foot's four corners, along the line joining the
-    centroids :math:`c_a, c_b` of the two feet's corners (at the model's state):
-    :math:`f_a = m\,(c_b - c_a)/\|c_b - c_a\|`, :math:`f_b = -f_a`. Both the net force and
-    the net moment :math:`(c_a - c_b) \times f_a` are zero, so the pair lies in the null
-    space of the floating-base rows :math:`J_u^T f`: added to any solution of the QP it leaves
-    the accelerations, and so the CoM, unchanged, and only the joint torques
-    :math:`-J_a^T f` carry it. It raises ``foot``'s tangential ratio by
-    :math:`m / f_{z}` while the other foot holds it (the friction probe).
+    The floor pushes ``foot`` with ``magnitude`` (N) towards the other foot and the other
+    foot back, each force shared equally by the foot's four corners, along the line joining
+    the centroids :math:`c_a, c_b` of the two feet's corners (at the model's state):
+    :math:`f_a = m\,(c_b - c_a)/\|c_b - c_a\|`, :math:`f_b = -f_a`. With ``couple``
+    (N m) the normal forces of ``foot``'s corners are moreover redistributed,
+    :math:`\Delta f_{z,i} = \kappa\, r_i \cdot u` with :math:`r_i` the corner offsets from
+    the centroid and :math:`u` the foot's forward axis pointed away from the other foot, so
+    that its centre of pressure moves by ``couple / f_z`` along :math:`u` (towards the part
+    of the sole farthest from known ground: the toe when walking forward), and the other
+    foot's corners take the opposite couple (the least-norm normal forces with zero sum and
+    the opposite moment).
+
+    Both net force and net moment are zero (:math:`(c_a - c_b) \times f_a = 0`, and two
+    opposite couples), so the pair lies in the null space of the floating-base rows
+    :math:`J_u^T f`: added to any solution of the QP it leaves the accelerations, and so the
+    CoM, unchanged, and only the joint torques :math:`-J_a^T f` carry it. It raises
+    ``foot``'s tangential ratio by :math:`m / f_z` while the other foot holds it (the
+    friction probe).
     """
     other = "right" if foot == "left" else "left"
     centroid = model.corners_in_foot.mean(axis=0)
     ta, tb = model.frames[foot], model.frames[other]
+    ra = (model.corners_in_foot - centroid) @ ta.rotation_to_world.T  # offsets, world axes
+    rb = (model.corners_in_foot - centroid) @ tb.rotation_to_world.T
     ca = ta.position_in_world + ta.rotation_to_world @ centroid
     cb = tb.position_in_world + tb.rotation_to_world @ centroid
     line = cb - ca
     length = float(np.linalg.norm(line))
+    fa = np.zeros((4, 3))
     if not length > 1e-9:
-        zero = np.zeros((4, 3))
-        return zero, zero.copy()
-    per_corner = (magnitude / (4.0 * length)) * line
-    fa = np.tile(per_corner, (4, 1))
-    return fa, -fa
+        return fa, fa.copy()
+    fa[:] = (magnitude / (4.0 * length)) * line
+    fb = -fa
+    if couple != 0.0:
+        forward = ta.rotation_to_world[:, 0]
+        u = forward if float(forward @ line) <= 0.0 else -forward
+        reach = ra @ u
+        dz_a = (couple / float(reach @ reach)) * reach
+        # Its moment (vertical forces: r x (0, 0, f) = (r_y f, -r_x f, 0)), and the other
+        # foot's least-norm normal forces with zero sum and the opposite moment.
+        moment = np.array([ra[:, 1] @ dz_a, -(ra[:, 0] @ dz_a)])
+        rows = np.vstack([np.ones(4), rb[:, 1], -rb[:, 0]])
+        dz_b = np.linalg.lstsq(rows, np.array([0.0, -moment[0], -moment[1]]), rcond=None)[0]
+        fa[:, 2] += dz_a
+        fb[:, 2] += dz_b
+    return fa, fb
 
 
 @dataclass
@@ -132,10 +155,10 @@ class QpTasks:
         posture_acceleration: Desired joint accelerations, controller order (rad/s^2).
         swing_acceleration: Per swing foot, desired 6-D acceleration of its sole frame,
             LOCAL_WORLD_ALIGNED [linear; angular] (m/s^2, rad/s^2).
-        internal_force: ``(foot, magnitude)``: in double support, an internal force pair of
+        internal_force: ``(foot, magnitude, couple)``: in double support, an internal pair of
             ``magnitude`` (N) that the floor applies to ``foot`` towards the other foot, and
-            to the other foot back (:func:`internal_force_pair`); None or in single support:
-            none.
+            to the other foot back, with ``foot``'s centre of pressure moved forward by a
+            ``couple`` (N m) (:func:`internal_force_pair`); None or in single support: none.
     """
 
     stance: tuple[str, ...]
@@ -144,7 +167,7 @@ class QpTasks:
     trunk_angular_acceleration: FloatArray
     posture_acceleration: FloatArray
     swing_acceleration: dict[str, FloatArray] = field(default_factory=dict)
-    internal_force: tuple[str, float] | None = None
+    internal_force: tuple[str, float, float] | None = None
 
 
 @dataclass
@@ -431,10 +454,10 @@ class WholeBodyQP:
         pair = tasks.internal_force
         if pair is None or len(st.stance) != 2 or not pair[1] > 0.0:
             return None
-        foot, magnitude = pair
+        foot, magnitude, couple = pair
         if foot not in st.stance:
             return None
-        fa, fb = internal_force_pair(self.model, foot, float(magnitude))
+        fa, fb = internal_force_pair(self.model, foot, float(magnitude), float(couple))
         f_ref = st.force_reference
         k = st.stance.index(foot)
         f_ref[12 * k : 12 * k + 12] = fa.reshape(-1)

@@ -50,6 +50,11 @@ def test_a_new_foot_is_pushed_to_the_ratio_then_released() -> None:
     end = CFG.settle_time + 2 * CFG.ramp_time + CFG.hold_time
     assert np.all(mag[t > end + 2 * DT] == 0.0)
     assert all(x[3] is None or x[3][0] == "right" for x in ticks)
+    # The couple follows the same level: cop_shift times the smaller of the two loads.
+    for _, m, _, pair in ticks:
+        if pair is not None:
+            level = m / (CFG.ratio * 400.0)
+            assert pair[2] == pytest.approx(level * CFG.cop_shift * 400.0)
     # While the pair is on, the new foot's cone is opened to cone_headroom * ratio.
     on = mag > 0.0
     assert np.all(np.array([x[2] for x in ticks])[on] >= CFG.cone_headroom * CFG.ratio - 1e-12)

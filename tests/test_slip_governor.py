@@ -245,6 +245,26 @@ def test_bursts_shorter_than_trigger_time_do_nothing() -> None:
     assert plan.version == version
 
 
+def test_a_direct_attack_acts_at_once_and_keeps_the_attack_interval() -> None:
+    """attack(): the slip factor at once (no trigger_time), once per attack_interval, and it
+    restarts the release wait like a flag."""
+    config = GovernorConfig()
+    plan = _plan(12)
+    governor = SlipGovernor(plan, config)
+    _drive(governor, 0, _tick(1.0), lambda k: NO_SLIP)
+    assert governor.attack(1.0, slipping=True)
+    assert governor.sigma == pytest.approx(config.slip_attack_factor)
+    # Within attack_interval nothing more, neither from attack() nor from flags.
+    assert not governor.attack(1.0 + 0.5 * config.attack_interval, slipping=True)
+    assert governor.sigma == pytest.approx(config.slip_attack_factor)
+    after = 1.0 + config.attack_interval
+    assert config.attack_interval < config.release_time
+    sigmas = _drive(governor, _tick(1.0) + 1, _tick(after), _episode(0, 0))
+    assert max(sigmas) == pytest.approx(config.slip_attack_factor)  # no release yet
+    assert governor.attack(after, slipping=False)
+    assert governor.sigma == pytest.approx(config.slip_attack_factor * config.attack_factor)
+
+
 def test_level_does_not_rise_before_release_time() -> None:
     """Flags over [3.0, 3.5) s: one attack at 3.02 s. The level holds until release_time after
     the last flagged tick, then rises by release_step; a 5-tick burst (below trigger_time)

@@ -301,8 +301,8 @@ def test_equality_path_needs_a_force_regularization(standing: RobotModel) -> Non
 def test_internal_force_pair_is_in_the_null_space_of_the_base_rows(stepped) -> None:
     """Zero net force and moment: J_u^T f = 0 for the corners' base Jacobian columns."""
     m = stepped
-    for foot in ("left", "right"):
-        fa, fb = internal_force_pair(m, foot, 150.0)
+    for foot, couple in (("left", 0.0), ("right", 0.0), ("left", 40.0), ("right", 55.0)):
+        fa, fb = internal_force_pair(m, foot, 150.0, couple)
         other = "right" if foot == "left" else "left"
         _, ja = m.corner_jacobians(foot)
         ja = ja.copy()
@@ -312,8 +312,17 @@ def test_internal_force_pair_is_in_the_null_space_of_the_base_rows(stepped) -> N
         # The floor pushes `foot` towards the other foot, with the magnitude asked for.
         towards = m.frames[other].position_in_world - m.frames[foot].position_in_world
         total = fa.sum(axis=0)
-        assert math.isclose(float(np.linalg.norm(total)), 150.0, rel_tol=1e-12)
+        assert math.isclose(float(np.linalg.norm(total[:2])), 150.0, rel_tol=0.05)
         assert float(total @ towards) > 0.0
+        np.testing.assert_allclose(fb.sum(axis=0), -total, atol=1e-9)
+        # The couple moves the foot's centre of pressure forward (away from the other foot)
+        # by couple / f_z: its normal forces' first moment along the forward axis.
+        forward = m.frames[foot].rotation_to_world[:, 0]
+        if float(forward @ towards) > 0.0:
+            forward = -forward
+        corners, _ = m.corner_jacobians(foot)
+        centre = corners.mean(axis=0)
+        assert math.isclose(float(((corners - centre) @ forward) @ fa[:, 2]), couple, abs_tol=1e-9)
 
 
 @pytest.mark.parametrize("equality_first", [True, False])
@@ -325,13 +334,13 @@ def test_internal_force_shifts_the_forces_and_nothing_else(stepped, equality_fir
     cfg = ControllerConfig()
     cfg = replace(cfg, qp=replace(cfg.qp, equality_first=equality_first, eps_abs=1e-9))
     plain = tasks(m)
-    probed = replace(plain, internal_force=("left", 120.0))
+    probed = replace(plain, internal_force=("left", 120.0, 10.0))
     a = WholeBodyQP(m, cfg).solve(plain)
     b = WholeBodyQP(m, cfg).solve(probed)
     assert a.ok and b.ok
     assert a.path == b.path == ("equality" if equality_first else "proxqp")
     np.testing.assert_allclose(b.accelerations, a.accelerations, atol=1e-6)
-    fa, fb = internal_force_pair(m, "left", 120.0)
+    fa, fb = internal_force_pair(m, "left", 120.0, 10.0)
     np.testing.assert_allclose(b.forces["left"] - a.forces["left"], fa, atol=1e-3)
     np.testing.assert_allclose(b.forces["right"] - a.forces["right"], fb, atol=1e-3)
     _, jl = m.corner_jacobians("left")
@@ -347,7 +356,7 @@ def test_internal_force_stays_inside_the_cones(standing) -> None:
     the pair."""
     m = standing
     cfg = ControllerConfig()
-    probed = replace(tasks(m, mu=0.05), internal_force=("left", 400.0))
+    probed = replace(tasks(m, mu=0.05), internal_force=("left", 400.0, 0.0))
     result = WholeBodyQP(m, cfg).solve(probed)
     assert result.ok
     assert result.path == "proxqp"
