@@ -282,7 +282,9 @@ def run_walk(
     goal = settings.run.goal_distance
     direction = np.asarray(settings.run.path_direction, dtype=np.float64)
     direction = direction / np.linalg.norm(direction)
-    start_xy = loop.truth.base_position_in_world[:2].copy()
+    # The goal is measured as the metrics measure it: from the first logged row (the state
+    # after the first tick), so that a walk stopped at the goal is one the metrics count.
+    start_xy: npt.NDArray[np.float64] | None = None
     wall0 = time.perf_counter()
     ticks = 0
     columns = log_columns(n_axes, loop.description.n_joints)
@@ -293,6 +295,8 @@ def run_walk(
                 t = loop.reading.time
                 _, _, output = loop.tick()
                 rows.write(t, output)
+                if start_xy is None:
+                    start_xy = loop.truth.base_position_in_world[:2].copy()
                 ticks += 1
                 if loop.truth.fallen and fall_time is None:
                     fall_time = loop.truth.time
