@@ -131,13 +131,33 @@ class EstimatorConfig:
         "declared (rejects the jolt of the other foot's touch-down; 0: the paper, one sample)",
         ge=0.0,
     )
-    slip_statistic: Literal["min", "median"] = setting(
+    slip_statistic: Literal["min", "median", "quantile"] = setting(
         "min",
         unit="-",
         doc='Step 5 with "min": every slipping sample lowers F_c (Eq. 58, the paper); with '
         '"median": once per detected slip, with the median friction force of that slip (a foot '
         "that rocks without sliding fires the accelerometer too, and its static-friction "
-        "samples drag the minimum down)",
+        'samples drag the minimum down); with "quantile": the same with the slip_quantile '
+        "quantile (Coulomb: no sample's |F_f| exceeds mu F_N, so the slip's upper forces are "
+        "the ones that reach the cone)",
+    )
+    slip_quantile: float = setting(
+        0.5,
+        unit="1",
+        doc="the quantile of a slip's friction forces that Step 5 takes with slip_statistic = "
+        '"quantile"',
+        gt=0.0,
+        le=1.0,
+    )
+    torsion_radius: float = setting(
+        0.0,
+        unit="m",
+        doc="extension (axes = norm): the sole's torsion about its centre of pressure enters "
+        "the tangential magnitude as sqrt(F_x^2 + F_y^2 + (M_z / rho)^2), an ellipsoidal limit "
+        "surface (Goyal, Ruina and Papadopoulos 1991; Howe and Cutkosky 1996): a sole that "
+        "turns while it slides spends friction on the torsion and its |F_t| / F_N falls below "
+        "mu; rho is the sole's torsional friction radius; 0: the paper, forces only",
+        ge=0.0,
     )
     static_reset_on_slip: bool = setting(
         False,
@@ -173,6 +193,15 @@ class EstimatorConfig:
         unit="1",
         doc="initial values and margin in the coefficient domain",
     )
+
+    def _check(self) -> None:
+        if self.torsion_radius > 0.0 and self.axes != "norm":
+            raise FieldError(
+                "torsion_radius",
+                self.torsion_radius,
+                '0 with axes = "xy" (the torsion enters the one tangential magnitude of axes = '
+                '"norm")',
+            )
 
     @property
     def prior(self) -> FrictionPrior:

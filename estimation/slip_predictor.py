@@ -16,8 +16,9 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
    slip is ``slipping``; the foot's state is the worst of its axes;
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
-   (Eqs. 53-57); with the extension ``slip_statistic = "median"`` Step 5 runs once per
-   detected slip, when it ends, with the median friction force of the slip;
+   (Eqs. 53-57); with the extension ``slip_statistic = "median"`` (or ``"quantile"``) Step 5
+   runs once per detected slip, when it ends, with the median (or ``slip_quantile``) friction
+   force of the slip;
 6. optionally (``recovery_rate > 0``, an extension against lock-in), raises the Coulomb
    estimate towards its prior while the foot is in contact and has not slipped for
    ``recovery_delay`` (:meth:`AxisFrictionEstimator.recover`).
@@ -40,12 +41,12 @@ import numpy.typing as npt
 from estimation.config import EstimatorConfig
 from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
 
-__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
+__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch", "sole_torsion"]
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
 _NO_SLIP = int(SlipState.NO_SLIP)
-_MAX_SLIP_SAMPLES = 500  # slip_statistic = "median": a longer slip is applied in pieces
+_MAX_SLIP_SAMPLES = 500  # slip_statistic "median", "quantile": a longer slip goes in pieces
 
 
 def _median(values: list[float]) -> float:
@@ -54,6 +55,36 @@ def _median(values: list[float]) -> float:
     n = len(mags)
     mid = n // 2
     return mags[mid] if n % 2 else 0.5 * (mags[mid - 1] + mags[mid])
+
+
+def _quantile(values: list[float], q: float) -> float:
+    """Quantile ``q`` of the magnitudes of a slip's friction forces (linear interpolation
+    between order statistics, numpy's default)."""
+    mags = sorted(abs(v) for v in values)
+    position = q * (len(mags) - 1)
+    lo = int(position)
+    if lo + 1 >= len(mags):
+        return mags[-1]
+    return mags[lo] + (position - lo) * (mags[lo + 1] - mags[lo])
+
+
+def sole_torsion(
+    fx: float, fy: float, fz: float, mx: float, my: float, mz: float, sensor_height: float
+) -> float:
+    """Yaw moment (N m) of a foot wrench about the sole's centre of pressure.
+
+    The wrench ``(f, m)`` is measured at a sensor ``sensor_height`` above the sole, in the foot
+    frame (any sign convention: the moment is transported, not interpreted). The centre of
+    pressure ``p`` is the point of the sole plane about which the horizontal moment vanishes,
+    :math:`p_x = -(m_y + h f_x) / f_z`, :math:`p_y = (m_x - h f_y) / f_z`; the yaw moment about
+    it is :math:`m_z - p_x f_y + p_y f_x`. NaN when ``fz`` is 0 or not finite.
+    """
+    if not (_isfinite(fz) and fz != 0.0):
+        return math.nan
+    h = sensor_height
+    px = -(my + h * fx) / fz
+    py = (mx - h * fy) / fz
+    return mz - px * fy + py * fx
 
 
 class FootSlipPredictor:
@@ -83,13 +114,16 @@ class FootSlipPredictor:
         "_fz_min",
         "_m_f",
         "_norm",
+        "_quantile",
         "_recovery",
         "_recovery_delay_samples",
+        "_rho",
         "_settle_samples",
         "_since_slip",
         "_slip_buffers",
         "_stance_peaks",
         "_static_reset",
+        "_statistic",
         "_thr_contact",
         "_thr_force",
         "_tr",
@@ -126,7 +160,10 @@ class FootSlipPredictor:
         self._det_samples = max(1, round(config.detection_time / config.sample_period))
         self._contact_samples = 0
         self._det_counts = [0] * len(self.axis_names)
-        self._use_median = config.slip_statistic == "median"
+        self._rho = config.torsion_radius
+        self._use_median = config.slip_statistic != "min"
+        self._quantile = 0.5 if config.slip_statistic == "median" else config.slip_quantile
+        self._statistic = _median if config.slip_statistic == "median" else self._upper
         self._slip_buffers: list[list[float]] = [[] for _ in self.axis_names]
         self._static_reset = config.static_reset_on_slip
         self._stance_peaks = [0.0] * len(self.axis_names)
@@ -137,6 +174,9 @@ class FootSlipPredictor:
         self.valid = True
         self.invalid_count = 0
         self.samples = 0
+
+    def _upper(self, values: list[float]) -> float:
+        return _quantile(values, self._quantile)
 
     def _slipped(self, i: int, f_f: float) -> None:
         """Step 5 on axis i, then (extension) the static peak of this stance as F_s."""
@@ -151,7 +191,7 @@ class FootSlipPredictor:
         """Apply Step 5 for slips still being collected (the foot left the floor)."""
         for i, buffer in enumerate(self._slip_buffers):
             if buffer:
-                self._slipped(i, _median(buffer))
+                self._slipped(i, self._statistic(buffer))
                 buffer.clear()
 
     def reset(self) -> None:
@@ -172,6 +212,7 @@ class FootSlipPredictor:
         ay: float,
         ffx: float = math.nan,
         ffy: float = math.nan,
+        mz: float = 0.0,
     ) -> int:
         """Process one sample and return the foot's state (a :class:`SlipState` value).
 
@@ -180,6 +221,8 @@ class FootSlipPredictor:
             ax, ay: Foot accelerometer, x and y, in the foot frame (m/s^2).
             ffx, ffy: Sole friction force in the foot frame (N); needed only by the
                 ``sole_force`` detector.
+            mz: Yaw moment of the floor on the sole about its centre of pressure (N m,
+                :func:`sole_torsion`); used with ``torsion_radius > 0`` (must then be finite).
         """
         self.samples += 1
         accel = self._detector_accel
@@ -194,6 +237,7 @@ class FootSlipPredictor:
                     if accel
                     else (_isfinite(ffx) and _isfinite(ffy))
                 )
+                and (self._rho == 0.0 or _isfinite(mz))
             )
         except TypeError:  # None or a non-number: a missing field
             ok = False
@@ -230,8 +274,16 @@ class FootSlipPredictor:
         f: tuple[float, ...]
         detected: tuple[bool, ...]
         if self._norm:
-            t = (_sqrt(fx * fx + fy * fy),)
-            f = (_sqrt(ffx * ffx + ffy * ffy),)
+            if self._rho > 0.0:
+                # Extension: the torsion the sole carries spends friction too (ellipsoidal
+                # limit surface); it enters both the tangential and the friction magnitude.
+                tz = mz / self._rho
+                tz2 = tz * tz
+                t = (_sqrt(fx * fx + fy * fy + tz2),)
+                f = (_sqrt(ffx * ffx + ffy * ffy + tz2),)
+            else:
+                t = (_sqrt(fx * fx + fy * fy),)
+                f = (_sqrt(ffx * ffx + ffy * ffy),)
             if accel:
                 detected = (_sqrt(ax * ax + ay * ay) >= self._tr,)
             else:
@@ -273,14 +325,14 @@ class FootSlipPredictor:
                     buffer = self._slip_buffers[i]
                     buffer.append(f[i] * scale)
                     if len(buffer) >= _MAX_SLIP_SAMPLES:
-                        self._slipped(i, _median(buffer))
+                        self._slipped(i, self._statistic(buffer))
                         buffer.clear()
                 else:
                     self._slipped(i, f[i] * scale)
             else:
                 buffer = self._slip_buffers[i]
                 if buffer:  # a slip just ended: Step 5 once, with its median friction
-                    self._slipped(i, _median(buffer))
+                    self._slipped(i, self._statistic(buffer))
                     buffer.clear()
                 est.update_sticking(f_t)
                 a = f_t if f_t >= 0.0 else -f_t
@@ -335,14 +387,15 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
 
     Args:
         config: The estimator configuration.
-        signals: ``fx, fy, fz`` (N) and ``ax, ay`` (m/s^2), and ``ffx, ffy`` (N) for the
-            ``sole_force`` detector; equal-length 1-D arrays.
+        signals: ``fx, fy, fz`` (N) and ``ax, ay`` (m/s^2), ``ffx, ffy`` (N) for the
+            ``sole_force`` detector, and ``mz`` (N m, the sole's torsion about its centre of
+            pressure, zero if absent) for ``torsion_radius > 0``; equal-length 1-D arrays.
 
     Returns:
         The per-sample outputs; bit-identical to calling ``update`` sample by sample.
     """
     predictor = FootSlipPredictor(config)
-    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy"]
+    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz"]
     cols = []
     n = -1
     for name in names:
@@ -356,9 +409,9 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
             cols.append(None)
     if n < 0:
         raise ValueError("no signals given")
-    for i in range(len(names)):
+    for i, name in enumerate(names):
         if cols[i] is None:
-            cols[i] = [math.nan] * n
+            cols[i] = [0.0 if name == "mz" else math.nan] * n
     n_axes = len(predictor.axis_names)
     valid = np.empty(n, dtype=np.bool_)
     contact = np.empty(n, dtype=np.bool_)
@@ -369,9 +422,9 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
     update = predictor.update
     axes = predictor.axes
     states = predictor.axis_states
-    fx, fy, fz, ax, ay, ffx, ffy = cols
+    fx, fy, fz, ax, ay, ffx, ffy, mz = cols
     for k in range(n):
-        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k])
+        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k], mz[k])
         valid[k] = predictor.valid
         contact[k] = predictor.contact
         detected[k] = predictor.slip_detected

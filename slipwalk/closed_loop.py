@@ -29,7 +29,7 @@ from controller.state_estimator import BaseStateEstimator, HoldLastValid
 from controller.walker import BaseState, Walker, WalkerOutput
 from estimation.attitude import AttitudeEstimator
 from estimation.contact_force_model import ContactForceModel
-from estimation.slip_predictor import FootSlipPredictor
+from estimation.slip_predictor import FootSlipPredictor, sole_torsion
 from sim.readings import GroundTruth, SensorReading
 from sim.robot import RobotDescription
 from sim.world import World
@@ -182,6 +182,8 @@ class ClosedLoop:
             for i in range(2)
         ]
         self._sole_detector = self.predictors[0].needs_sole_force
+        self._torsion = s.estimator.torsion_radius > 0.0
+        self._ankle_height = abs(d.ankle_in_foot[0][2])  # m, the F/T sensor above the sole
         # Section 4.3: F_t and F_N from the floating-base model instead of the ankle sensor.
         self._force_model = (
             ContactForceModel(self.model.model, s.sim.dt_physics, s.estimator.model_force_cutoff)
@@ -259,6 +261,11 @@ class ClosedLoop:
         for i, p in enumerate(self.predictors):
             w = ankle[i]
             a = r.foot_specific_force_in_foot[i]
+            torsion = (
+                sole_torsion(w[0], w[1], w[2], w[3], w[4], w[5], self._ankle_height)
+                if self._torsion
+                else 0.0
+            )
             if self._sole_detector:
                 sole = r.sole_forces_in_foot[i]
                 p.update(
@@ -269,9 +276,10 @@ class ClosedLoop:
                     a[1],
                     -float(sole[:, 0].sum()),
                     -float(sole[:, 1].sum()),
+                    torsion,
                 )
             else:
-                p.update(-w[0], -w[1], w[2], a[0], a[1])
+                p.update(-w[0], -w[1], w[2], a[0], a[1], mz=torsion)
             if self.oracle is None:
                 e = self.estimates[FOOT_NAMES[i]]
                 e.state = p.state
