@@ -199,6 +199,11 @@ class PlannedStep:
         t_double_support_start: Start (s) of the double support before the swing.
         t_liftoff: Lift-off time (s), end of the double support.
         t_touchdown: Touch-down time (s), end of the single support.
+        zmp_roll: Extra heel-to-toe travel (m) of the single-support ZMP reference on the
+            stance sole during the swing, added to the reference's own
+            (:class:`~controller.zmp_reference.ZmpReference`); set by
+            :meth:`FootstepPlan.reshape_future_steps`.
+        zmp_inward: Extra inward shift (m) of that reference, towards the other foot.
     """
 
     index: int
@@ -209,6 +214,8 @@ class PlannedStep:
     t_double_support_start: float
     t_liftoff: float
     t_touchdown: float
+    zmp_roll: float = 0.0
+    zmp_inward: float = 0.0
 
     @property
     def double_support_duration(self) -> float:
@@ -363,6 +370,8 @@ class FootstepPlan:
         if n:
             ds[0] = initial
         self._ds: list[float] = ds
+        self._shape: list[tuple[float, float]] = [(0.0, 0.0)] * n
+        self._nominal_shape = (0.0, 0.0)
         self._initial_ds = initial
         self._nominal_ss = _nominal(single_support_durations, self._ss, 0.5)
         self._nominal_ds = _nominal(double_support_durations, ds[1:], 0.25 * self._nominal_ss)
@@ -456,8 +465,20 @@ class FootstepPlan:
             t_ds = t
             t_lo = t_ds + self._ds[i]
             t_td = t_lo + self._ss[i]
+            roll, inward = self._shape[i]
             steps.append(
-                PlannedStep(i, side, feet[side], landing, feet[other_side(side)], t_ds, t_lo, t_td)
+                PlannedStep(
+                    i,
+                    side,
+                    feet[side],
+                    landing,
+                    feet[other_side(side)],
+                    t_ds,
+                    t_lo,
+                    t_td,
+                    roll,
+                    inward,
+                )
             )
             feet[side] = landing
             t = t_td
@@ -741,6 +762,7 @@ class FootstepPlan:
         self._landings = self._landings[:i0] + new
         self._ss = self._ss[:i0] + ss
         self._ds = self._ds[:i0] + ds
+        self._shape = self._shape[:i0] + [self._nominal_shape] * n_new
         self._final_ds = final_ds
         self._rebuild()
         return i0
@@ -802,6 +824,48 @@ class FootstepPlan:
                 self._min_duration,
             )[0]
         self._rebuild()
+        return i0
+
+    def reshape_future_steps(
+        self,
+        t_now: float,
+        zmp_roll: float,
+        zmp_inward: float,
+        *,
+        lead_time: float | None = None,
+    ) -> int:
+        """Set the ZMP shape (:attr:`PlannedStep.zmp_roll`, :attr:`PlannedStep.zmp_inward`)
+        of every step whose double support begins after ``t_now + L``, and of the steps added
+        later by :meth:`replace_future_steps`.
+
+        The reference before ``t_now + L`` is unchanged: a step whose double support has begun
+        by then keeps its shape, since the double-support shift ends on the step's heel point.
+
+        Args:
+            t_now: Current time (s).
+            zmp_roll: Extra heel-to-toe travel (m), >= 0.
+            zmp_inward: Extra inward shift (m), >= 0.
+            lead_time: L (s) for this edit; default :attr:`replan_lead_time`.
+
+        Returns:
+            The index of the first reshaped step (``n_steps`` if none).
+
+        Raises:
+            FootstepPlanError: a negative or non-finite shape.
+        """
+        t_frozen = self._frozen_until(t_now, lead_time)
+        for name, value in (("zmp_roll", zmp_roll), ("zmp_inward", zmp_inward)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise FootstepPlanError(f"{name} = {value!r}: must be a length >= 0 m")
+        shape = (float(zmp_roll), float(zmp_inward))
+        self._nominal_shape = shape
+        i0 = bisect.bisect_right(self._t_ds_list, t_frozen)
+        changed = False
+        for i in range(i0, len(self._steps)):
+            changed = changed or self._shape[i] != shape
+            self._shape[i] = shape
+        if changed:
+            self._rebuild()
         return i0
 
     def step_vector(self, index: int) -> tuple[float, float, float]:

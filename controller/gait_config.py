@@ -181,6 +181,13 @@ class GaitConfig:
         doc="ZMP reference in single support relative to the stance sole centre: "
         "(forward, outward)",
     )
+    zmp_roll_in_foot: float = setting(
+        0.0,
+        unit="m",
+        doc="forward travel of the single-support ZMP reference along the sole, heel to toe "
+        "from lift-off to touch-down, centred on the forward offset (0: constant)",
+        ge=0.0,
+    )
     zmp_transition: ZmpTransition = setting(
         "linear",
         unit="-",

@@ -42,7 +42,7 @@ from controller.friction_probe import FrictionProbe
 from controller.preview import ComState
 from controller.reactions_config import ReactionsConfig
 from controller.robot_model import FOOT_NAMES
-from controller.slip_governor import PlanCheck, SlipGovernor
+from controller.slip_governor import GovernorError, PlanCheck, SlipGovernor
 from controller.walk_pattern import WalkPattern
 
 __all__ = ["FootEstimate", "SlipReactions"]
@@ -65,6 +65,28 @@ class FootEstimate:
     slip_detected: bool
     mu_c: float
     mu_suf: float
+
+
+def _check_shape_on_sole(config: ReactionsConfig, pattern: WalkPattern) -> None:
+    """The low-friction ZMP shape must keep the reference on the sole (a ZMP at the sole's
+    edge leaves the stabilizer nothing)."""
+    gait = pattern.config
+    governor = config.governor
+    forward, outward = gait.zmp_offset_in_foot
+    reach = abs(forward) + 0.5 * (gait.zmp_roll_in_foot + governor.zmp_roll)
+    if reach >= 0.5 * pattern.foot_length:
+        raise GovernorError(
+            f"reactions.governor.zmp_roll = {governor.zmp_roll:g} m: with the gait's roll and "
+            f"forward offset the ZMP reference reaches {reach:g} m from the sole centre; "
+            f"allowed < {0.5 * pattern.foot_length:g} m (half the sole length)"
+        )
+    side = abs(outward - governor.zmp_inward)
+    if side >= 0.5 * pattern.foot_width:
+        raise GovernorError(
+            f"reactions.governor.zmp_inward = {governor.zmp_inward:g} m: with the gait's outward "
+            f"offset {outward:g} m the ZMP reference is {side:g} m from the sole centre; "
+            f"allowed < {0.5 * pattern.foot_width:g} m (half the sole width)"
+        )
 
 
 class SlipReactions:
@@ -97,6 +119,7 @@ class SlipReactions:
         self.check: PlanCheck | None = None
         self.probe: FrictionProbe | None = None
         if self.mode != "none":
+            _check_shape_on_sole(config, pattern)
             self.governor = SlipGovernor(pattern.plan, config.governor)
             self.check = PlanCheck(pattern, self.governor, config.plan_check)
             if config.probe.enabled:
@@ -151,7 +174,8 @@ class SlipReactions:
             probe_slipped = any(r.outcome == "slipped" for r in new)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
-        if probe_slipped:  # the new foot slipped under the probe: a slip, not a flag to debounce
+        if probe_slipped and cfg.governor.attack_on != "nothing":
+            # the new foot slipped under the probe: a slip, not a flag to debounce
             self.governor.attack(t, slipping=True)
 
         # Immediate reaction to a stance foot that starts slipping.

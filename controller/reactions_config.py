@@ -64,6 +64,14 @@ class GovernorConfig:
         gt=0.0,
         le=1.0,
     )
+    attack_on: Literal["flags", "slips", "nothing"] = setting(
+        "flags",
+        unit="-",
+        doc='what lowers the level: "flags" (tends_to_slip or slipping), "slips" (only a '
+        "detected slip; a tends-to-slip foot is left to its tightened cone and to the plan "
+        'check, whose limit follows the estimate) or "nothing" (the plan check alone sets the '
+        "speed from the estimate, and a probe that slips does not attack either)",
+    )
     trigger_time: float = setting(
         0.02,
         unit="s",
@@ -129,6 +137,21 @@ class GovernorConfig:
         ">= the plan's r0",
         ge=0.0,
         lt=1.0,
+    )
+    zmp_roll: float = setting(
+        0.0,
+        unit="m",
+        doc="low-friction shape: heel-to-toe travel of the single-support ZMP reference added "
+        "to the gait's, at sigma = 1 (scaled by the step length factor below); the plan check "
+        "puts the shape on before it slows down (0: no shape)",
+        ge=0.0,
+    )
+    zmp_inward: float = setting(
+        0.0,
+        unit="m",
+        doc="low-friction shape: inward shift of the single-support ZMP reference (towards "
+        "the other foot: less lateral sway)",
+        ge=0.0,
     )
     log_interval: float = setting(
         1.0,

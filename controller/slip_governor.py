@@ -169,7 +169,7 @@ logger = logging.getLogger(__name__)
 
 FloatArray = npt.NDArray[np.float64]
 ChangeCause = Literal["attack", "slip_attack", "release", "ceiling", "rebase"]
-VerdictAction = Literal["proceed", "slowed", "stop"]
+VerdictAction = Literal["proceed", "reshaped", "slowed", "stop"]
 
 _TIME_TOLERANCE = 1e-9  # s: comparisons of times built from ticks
 _LENGTH_TOLERANCE = 1e-9  # m, rad: drift of a step vector from its nominal times the factor
@@ -198,12 +198,17 @@ class GaitScale:
         single_support_duration: :math:`T_{ss}(\\sigma)` (s).
         double_support_ratio: :math:`r(\\sigma)`, share of a step in double support (1).
         step_length_factor: :math:`\\lambda(\\sigma)`, factor of the nominal step vectors (1).
+        zmp_roll: Extra heel-to-toe travel (m) of the single-support ZMP reference
+            (:attr:`~controller.footsteps.PlannedStep.zmp_roll`); 0 in the nominal shape.
+        zmp_inward: Extra inward shift (m) of that reference; 0 in the nominal shape.
     """
 
     sigma: float
     single_support_duration: float
     double_support_ratio: float
     step_length_factor: float
+    zmp_roll: float = 0.0
+    zmp_inward: float = 0.0
 
     @property
     def double_support_duration(self) -> float:
@@ -226,15 +231,19 @@ def gait_scale(
     nominal_single_support_duration: float,
     nominal_double_support_ratio: float,
     config: GovernorConfig,
+    shaped: bool = False,
 ) -> GaitScale:
     """The gait at level ``sigma``: :math:`T_{ss,0} / \\sigma^a`, :math:`\\sigma^b`,
-    :math:`r_0 + (1 - \\sigma)(r_{max} - r_0)`.
+    :math:`r_0 + (1 - \\sigma)(r_{max} - r_0)`; with ``shaped``, the low-friction ZMP shape
+    (roll :math:`\\lambda(\\sigma)` ``zmp_roll``: the CoM travels :math:`\\lambda L_0` a
+    step; inward shift ``zmp_inward``).
 
     Args:
         sigma: Level in [config.sigma_min, 1] (1).
         nominal_single_support_duration: :math:`T_{ss,0}` (s).
         nominal_double_support_ratio: :math:`r_0` (1), in [0, r_max].
         config: Exponents and limits.
+        shaped: The low-friction shape (module docstring) instead of the nominal one.
 
     Raises:
         GovernorError: ``sigma`` or the nominal values out of range.
@@ -253,12 +262,15 @@ def gait_scale(
             f"= {r_max:g}] (raise reactions.governor.double_support_ratio_max above the gait's "
             "ratio)"
         )
+    length_factor = sigma**config.step_length_exponent
     return GaitScale(
         sigma=float(sigma),
         single_support_duration=nominal_single_support_duration
         / sigma**config.single_support_exponent,
         double_support_ratio=r0 + (1.0 - sigma) * (r_max - r0),
-        step_length_factor=sigma**config.step_length_exponent,
+        step_length_factor=length_factor,
+        zmp_roll=length_factor * config.zmp_roll if shaped else 0.0,
+        zmp_inward=config.zmp_inward if shaped else 0.0,
     )
 
 
@@ -343,6 +355,7 @@ class SlipGovernor:
         self._level = 1.0
         self._ceiling = 1.0
         self._sigma = 1.0
+        self._shaped = False
         self._t_start = plan.t_start if t_start is None else float(t_start)
         self._t_last = -math.inf
         self._since_left = math.nan  # start of the current flagged run of each foot, nan: none
@@ -359,6 +372,9 @@ class SlipGovernor:
         self._attack_interval = cfg.attack_interval - _TIME_TOLERANCE
         self._release_time = cfg.release_time - _TIME_TOLERANCE
         self._release_interval = cfg.release_interval - _TIME_TOLERANCE
+        self._ignored: tuple[int, ...] = {"flags": (), "slips": (1,), "nothing": (1, 2)}[
+            cfg.attack_on
+        ]
 
     # ------------------------------------------------------------------------------------------
 
@@ -388,6 +404,16 @@ class SlipGovernor:
         return self._ceiling
 
     @property
+    def shaped(self) -> bool:
+        """The low-friction ZMP shape is on (:meth:`set_shape`)."""
+        return self._shaped
+
+    @property
+    def can_shape(self) -> bool:
+        """The configuration has a low-friction shape (``zmp_roll`` or ``zmp_inward`` > 0)."""
+        return self._config.zmp_roll > 0.0 or self._config.zmp_inward > 0.0
+
+    @property
     def nominal_single_support_duration(self) -> float:
         """:math:`T_{ss,0}` (s), the plan's at construction."""
         return self._ss0
@@ -407,9 +433,11 @@ class SlipGovernor:
         """Every change of the effective level, in order."""
         return tuple(self._history)
 
-    def gait_at(self, sigma: float) -> GaitScale:
-        """The gait at level ``sigma`` (:func:`gait_scale` with the plan's nominal values)."""
-        return gait_scale(sigma, self._ss0, self._r0, self._config)
+    def gait_at(self, sigma: float, shaped: bool | None = None) -> GaitScale:
+        """The gait at level ``sigma`` (:func:`gait_scale` with the plan's nominal values), in
+        the given shape (default: the present one)."""
+        shaped = self._shaped if shaped is None else shaped
+        return gait_scale(sigma, self._ss0, self._r0, self._config, shaped)
 
     def sigma_trace(self) -> tuple[FloatArray, FloatArray]:
         """``(times, sigma)``: the effective level as a step function, from ``t_start`` (at 1)
@@ -450,7 +478,10 @@ class SlipGovernor:
                     f"stance_states has the foot {side!r}: expected 'left' or 'right'"
                 )
         flagged = triggered = slipping = False
+        ignored = self._ignored  # the states that do not count as flags (attack_on)
         state = stance_states.get("left", 0)
+        if state in ignored:
+            state = 0
         if state:
             if state != 1 and state != 2:
                 raise GovernorError(f"left foot state {state!r}: must be 0, 1 or 2 (SlipState)")
@@ -463,6 +494,8 @@ class SlipGovernor:
         else:
             self._since_left = math.nan
         state = stance_states.get("right", 0)
+        if state in ignored:
+            state = 0
         if state:
             if state != 1 and state != 2:
                 raise GovernorError(f"right foot state {state!r}: must be 0, 1 or 2 (SlipState)")
@@ -530,6 +563,29 @@ class SlipGovernor:
         self._ceiling = min(1.0, max(self._config.sigma_min, float(ceiling)))
         return self._refresh(t, "ceiling")
 
+    def set_shape(self, t: float, shaped: bool) -> bool:
+        """Put the low-friction ZMP shape on or off for the steps whose double support begins
+        after ``t + L`` (:meth:`FootstepPlan.reshape_future_steps`); the level is unchanged.
+
+        Returns:
+            True if the shape changed (the plan was edited).
+        """
+        if shaped == self._shaped or (shaped and not self.can_shape):
+            return False
+        self._shaped = shaped
+        scale = self.gait_at(self._sigma)
+        i0 = self._plan.reshape_future_steps(t, scale.zmp_roll, scale.zmp_inward)
+        logger.info(
+            "slip governor: low-friction shape %s at t = %.3f s (from step %d): ZMP roll + %.3f "
+            "m, inward %.3f m",
+            "on" if shaped else "off",
+            t,
+            i0,
+            scale.zmp_roll,
+            scale.zmp_inward,
+        )
+        return True
+
     def rebase(self, t_now: float) -> int:
         """Take the current future steps as nominal and apply the current level to them.
 
@@ -550,11 +606,15 @@ class SlipGovernor:
         self._record(t_now, self._sigma, self._sigma, "rebase", i0)
         return i0
 
-    def candidate_plan(self, t_now: float, sigma: float) -> FootstepPlan:
-        """A copy of the plan as it would be if the level became ``sigma`` at ``t_now``
-        (the governor's plan is not touched); for the plan check."""
+    def candidate_plan(
+        self, t_now: float, sigma: float, shaped: bool | None = None
+    ) -> FootstepPlan:
+        """A copy of the plan as it would be if the level became ``sigma`` at ``t_now``, in
+        the given shape (default: the present one); the governor's plan is not touched. For
+        the plan check."""
         candidate = _copy_plan(self._plan)
-        self._apply(candidate, t_now, self.gait_at(sigma), self._length_factor_applied)
+        scale = self.gait_at(sigma, shaped)
+        self._apply(candidate, t_now, scale, self._length_factor_applied)
         return candidate
 
     # ------------------------------------------------------------------------------------------
@@ -579,11 +639,13 @@ class SlipGovernor:
         ratio = scale.step_length_factor / applied
         if ratio != 1.0:
             plan.scale_future_step_lengths(t_now, ratio)
-        return plan.retime_future_steps(
+        i0 = plan.retime_future_steps(
             t_now,
             single_support_duration=scale.single_support_duration,
             double_support_ratio=scale.double_support_ratio,
         )
+        plan.reshape_future_steps(t_now, scale.zmp_roll, scale.zmp_inward)
+        return i0
 
     def _check_lengths(self, i0: int) -> None:
         """Warn (once) if the first modifiable step is not its nominal vector times the factor:
@@ -725,6 +787,7 @@ def zmp_reference_for_plan(pattern: WalkPattern, plan: FootstepPlan) -> ZmpRefer
         pattern.dt,
         pattern.gains.n_preview,
         zmp_offset_in_foot=config.zmp_offset_in_foot,
+        roll_in_foot=config.zmp_roll_in_foot,
         transition=config.zmp_transition,
         initial_shift_duration=config.initial_zmp_shift_duration,
         final_shift_duration=config.final_zmp_shift_duration,
@@ -1095,30 +1158,43 @@ class PlanCheck:
         action: VerdictAction = "proceed"
         if demand > limit:
             needed = demand
+            shaped_before = governor.shaped
+            shaped = shaped_before or governor.can_shape
+            # First the same level in the low-friction shape (no time lost), then slower
+            # levels in it.
+            candidates = [before] if shaped and not shaped_before else []
             candidate = before
+            while candidate > sigma_min:
+                candidate = max(sigma_min, candidate * shrink)
+                candidates.append(candidate)
             passed = False
             # If no candidate passes, keep the one that needs the least friction: slowing
             # down is itself a deceleration that needs friction, so the slowest gait is not
             # always the least demanding one on the way there.
-            best = (demand, before, within_lead, t_peak)
-            while candidate > sigma_min:
-                candidate = max(sigma_min, candidate * shrink)
-                plan = governor.candidate_plan(t, candidate)
+            best = (demand, before, within_lead, t_peak, shaped_before)
+            for candidate in candidates:
+                plan = governor.candidate_plan(t, candidate, shaped)
                 demand, within_lead, t_peak = self.evaluate(plan)
                 evaluations += 1
                 if demand < best[0]:
-                    best = (demand, candidate, within_lead, t_peak)
+                    best = (demand, candidate, within_lead, t_peak, shaped)
                 if demand <= limit:
+                    best = (demand, candidate, within_lead, t_peak, shaped)
                     passed = True
                     break
-            if not passed:
-                demand, candidate, within_lead, t_peak = best
+            demand, candidate, within_lead, t_peak, shaped = best
+            governor.set_shape(t, shaped)
             if candidate < before or passed:
                 governor.set_ceiling(t, candidate)
-            action = "slowed" if passed else "stop"
+            if not passed:
+                action = "stop"
+            elif governor.sigma < before:
+                action = "slowed"
+            else:
+                action = "reshaped"
             (logger.info if passed else logger.warning)(
                 "plan check at t = %.3f s: the plan needs mu %.3f > %.3f (estimate %.3f - margin "
-                "%.3f); sigma %.3f -> %.3f, which needs %.3f%s",
+                "%.3f); sigma %.3f -> %.3f%s, which needs %.3f%s",
                 t,
                 needed,
                 limit,
@@ -1126,34 +1202,45 @@ class PlanCheck:
                 margin,
                 before,
                 governor.sigma,
+                ", low-friction shape" if governor.shaped else "",
                 demand,
                 "" if passed else ": no candidate passes; kept the least demanding",
             )
-        elif governor.ceiling < 1.0:
-            # Recovery: the fastest level that passes with raise_margin to spare, from the
-            # nominal gait down to one notch above the present ceiling.
-            candidates = []
-            candidate = 1.0
-            while candidate > governor.ceiling * (1.0 + 1e-9):
-                candidates.append(candidate)
-                candidate *= shrink
-            for candidate in candidates:
-                faster_plan = governor.candidate_plan(t, candidate)
-                faster, faster_within, faster_peak = self.evaluate(faster_plan)
+        else:
+            if governor.ceiling < 1.0:
+                # Recovery: the fastest level that passes with raise_margin to spare, from the
+                # nominal gait down to one notch above the present ceiling.
+                candidates = []
+                candidate = 1.0
+                while candidate > governor.ceiling * (1.0 + 1e-9):
+                    candidates.append(candidate)
+                    candidate *= shrink
+                for candidate in candidates:
+                    faster_plan = governor.candidate_plan(t, candidate)
+                    faster, faster_within, faster_peak = self.evaluate(faster_plan)
+                    evaluations += 1
+                    if faster <= limit - self._config.raise_margin:
+                        governor.set_ceiling(t, candidate)
+                        if governor.sigma != before:
+                            demand, within_lead, t_peak = faster, faster_within, faster_peak
+                        logger.info(
+                            "plan check at t = %.3f s: sigma ceiling raised to %.3f (needs mu "
+                            "%.3f <= %.3f)",
+                            t,
+                            governor.ceiling,
+                            faster,
+                            limit - self._config.raise_margin,
+                        )
+                        break
+            if governor.shaped and governor.ceiling >= 1.0:
+                # Recovery of the shape once the level is back: the nominal shape at the
+                # present level, with the same spare margin.
+                nominal_plan = governor.candidate_plan(t, governor.sigma, False)
+                nominal, nominal_within, nominal_peak = self.evaluate(nominal_plan)
                 evaluations += 1
-                if faster <= limit - self._config.raise_margin:
-                    governor.set_ceiling(t, candidate)
-                    if governor.sigma != before:
-                        demand, within_lead, t_peak = faster, faster_within, faster_peak
-                    logger.info(
-                        "plan check at t = %.3f s: sigma ceiling raised to %.3f (needs mu %.3f "
-                        "<= %.3f)",
-                        t,
-                        governor.ceiling,
-                        faster,
-                        limit - self._config.raise_margin,
-                    )
-                    break
+                if nominal <= limit - self._config.raise_margin:
+                    governor.set_shape(t, False)
+                    demand, within_lead, t_peak = nominal, nominal_within, nominal_peak
         lead = self._pattern.plan.replan_lead_time
         if within_lead > limit and t - self._t_last_lead_warning >= lead:
             # the frozen window is a new one only every lead time: warn once per window

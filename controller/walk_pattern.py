@@ -275,6 +275,13 @@ class WalkPattern:
                 f"|forward| < {0.5 * self._foot_length:g} m and |outward| < "
                 f"{0.5 * self._foot_width:g} m"
             )
+        roll = config.zmp_roll_in_foot
+        if abs(forward) + 0.5 * roll >= 0.5 * self._foot_length:
+            raise WalkPatternError(
+                f"zmp_roll_in_foot = {roll:g} m with the forward offset {forward:g} m: the "
+                f"rolling ZMP must stay on the sole, |forward| + roll / 2 < "
+                f"{0.5 * self._foot_length:g} m"
+            )
         self._dt = config.dt_control
         if gains is None:
             gains = PreviewGains.compute(
@@ -313,6 +320,7 @@ class WalkPattern:
             self._dt,
             gains.n_preview,
             zmp_offset_in_foot=config.zmp_offset_in_foot,
+            roll_in_foot=config.zmp_roll_in_foot,
             transition=config.zmp_transition,
             initial_shift_duration=config.initial_zmp_shift_duration,
             final_shift_duration=config.final_zmp_shift_duration,

@@ -6,7 +6,12 @@ support polygon. Here, in the world frame (m):
 
 * in the single support of step ``i`` the reference is constant at the stance sole centre,
   moved by ``zmp_offset_in_foot = (forward, outward)`` in the stance sole frame (outward:
-  +y for the left foot, -y for the right one);
+  +y for the left foot, -y for the right one); with ``roll_in_foot`` > 0 it rolls instead,
+  at constant speed, from ``forward - roll/2`` at lift-off to ``forward + roll/2`` at
+  touch-down (heel to toe): the CoM moves forward during the swing, and a ZMP that follows it
+  asks for less forward acceleration :math:`\ddot c_x = \omega^2 (c_x - p_x)`; each planned
+  step may add its own roll and inward shift (:attr:`~controller.footsteps.PlannedStep.zmp_roll`,
+  ``zmp_inward``: the slip governor's low-friction shape);
 * in the double support before step ``i`` it moves from the previous single-support point
   (for step 0: the midpoint of the initial feet) to the one of step ``i``, linearly or with
   the C1 shape :math:`3 s^2 - 2 s^3` (``transition = "smooth"``), :math:`s` the phase
@@ -80,6 +85,8 @@ class ZmpReference:
         zmp_offset_in_foot: (forward, outward) (m) of the single-support reference in the
             stance sole frame.
         transition: ``"linear"`` or ``"smooth"`` shift in double support.
+        roll_in_foot: Forward travel (m) of the single-support reference along the sole,
+            centred on the forward offset (0: constant).
         initial_shift_duration: The reference holds the initial midpoint and shifts to the
             first stance foot during the last ``initial_shift_duration`` s of the initial
             double support (None or longer: the whole of it).
@@ -99,6 +106,7 @@ class ZmpReference:
         *,
         zmp_offset_in_foot: tuple[float, float] = (0.0, 0.0),
         transition: Transition = "linear",
+        roll_in_foot: float = 0.0,
         initial_shift_duration: float | None = None,
         final_shift_duration: float | None = None,
     ) -> None:
@@ -119,6 +127,9 @@ class ZmpReference:
         forward, outward = (float(v) for v in zmp_offset_in_foot)
         if not (math.isfinite(forward) and math.isfinite(outward)):
             raise ZmpReferenceError(f"zmp_offset_in_foot = {zmp_offset_in_foot!r}: not finite")
+        if not (math.isfinite(roll_in_foot) and roll_in_foot >= 0.0):
+            raise ZmpReferenceError(f"roll_in_foot = {roll_in_foot!r}: must be >= 0 m")
+        self._roll = float(roll_in_foot)
         self._plan = plan
         self._dt = float(dt)
         self._n_preview = n_preview
@@ -171,15 +182,18 @@ class ZmpReference:
         p1: list[tuple[float, float]] = []
         previous = _midpoint_point(plan.initial_foot("left"), plan.initial_foot("right"), forward)
         for step in plan.steps:
-            target = zmp_point_of_foot(step.stance, forward, outward)
+            half_roll = 0.5 * (self._roll + step.zmp_roll)
+            side_offset = outward - step.zmp_inward
+            heel = zmp_point_of_foot(step.stance, forward - half_roll, side_offset)
+            toe = zmp_point_of_foot(step.stance, forward + half_roll, side_offset)
             t_shift = step.t_double_support_start
             if step.index == 0 and self._initial_shift is not None:
                 t_shift = max(t_shift, step.t_liftoff - self._initial_shift)
             t0 += [t_shift, step.t_liftoff]
             t1 += [step.t_liftoff, step.t_touchdown]
-            p0 += [previous, target]
-            p1 += [target, target]
-            previous = target
+            p0 += [previous, heel]
+            p1 += [heel, toe]
+            previous = toe
         final = _midpoint_point(plan.final_foot("left"), plan.final_foot("right"), forward)
         t_final_start = plan.t_last_touchdown if plan.n_steps else plan.t_start
         t_final_end = plan.t_end

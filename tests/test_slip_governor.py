@@ -654,3 +654,54 @@ def test_costs_of_update_and_of_the_plan_check(gains: PreviewGains) -> None:
         check.evaluate(governor.candidate_plan(3.0, 0.7))
     per_evaluation = (time.perf_counter() - started) / 5
     assert per_evaluation < 30e-3, f"{per_evaluation * 1e3:.1f} ms per plan evaluation"
+
+
+def test_plan_check_puts_the_low_friction_shape_on_before_it_slows_down(
+    gains: PreviewGains,
+) -> None:
+    """A ZMP that rolls with the CoM and sits nearer its path shrinks |c - p|, so the same
+    level in the low-friction shape needs less friction (cart-table model: c'' = w^2 (c - p)).
+    An estimate between the two demands: the check puts the shape on and keeps the speed; a
+    good floor takes the shape off again; an estimate below even the shaped nominal slows
+    down in the shape."""
+    pattern = _pattern(gains, 12)
+    config = GovernorConfig(zmp_roll=0.12, zmp_inward=0.03)
+    governor = SlipGovernor(pattern.plan, config)
+    check = PlanCheck(pattern, governor, PlanCheckConfig())
+    _walk_to(pattern, 3.0)
+    nominal, _, _ = check.evaluate()
+    shaped, _, _ = check.evaluate(governor.candidate_plan(3.0, 1.0, True))
+    assert shaped < nominal
+    verdict = check.ensure(0.5 * (shaped + nominal), 0.0)
+    assert verdict.action == "reshaped" and governor.shaped and governor.sigma == 1.0
+    assert verdict.required_friction == pytest.approx(shaped, rel=1e-12)
+    assert check.evaluate()[0] == pytest.approx(shaped, rel=1e-12)
+    first = pattern.plan.first_modifiable_step(3.0)
+    assert pattern.plan.steps[first + 1].zmp_roll == pytest.approx(0.12)
+    check.ensure(1.0, 0.0)
+    assert not governor.shaped and check.evaluate()[0] == pytest.approx(nominal, rel=1e-12)
+    verdict = check.ensure(0.8 * shaped, 0.0)
+    assert verdict.action == "slowed" and governor.shaped and governor.sigma < 1.0
+    assert verdict.required_friction <= 0.8 * shaped
+    # the roll scales with the step length: the CoM travels lambda L0 a step
+    lam = governor.gait_at(governor.sigma).step_length_factor
+    assert pattern.plan.steps[-2].zmp_roll == pytest.approx(0.12 * lam)
+
+
+@pytest.mark.parametrize(
+    ("attack_on", "attacked_by"),
+    [("flags", (TENDS, SLIPPING)), ("slips", (SLIPPING,)), ("nothing", ())],
+)
+def test_attack_on_chooses_which_states_lower_the_level(
+    attack_on: str, attacked_by: tuple[int, ...]
+) -> None:
+    """A stance foot flagged for 0.1 s (five times trigger_time) lowers the level only if its
+    state is one that attack_on counts; a direct attack() acts in every setting."""
+    for state in (TENDS, SLIPPING):
+        plan = _plan(12)
+        governor = SlipGovernor(plan, GovernorConfig(attack_on=attack_on))  # type: ignore[arg-type]
+        _drive(governor, 0, _tick(1.0), lambda k: NO_SLIP)
+        _drive(governor, _tick(1.0), _tick(1.1), lambda k, s=state: s)  # type: ignore[misc]
+        assert (governor.sigma < 1.0) == (state in attacked_by)
+        assert governor.attack(5.0, slipping=True) or governor.sigma == governor.config.sigma_min
+        assert governor.sigma < 1.0

@@ -9,7 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.footsteps import Footstep, FootstepPlan, signed_distance_inside_polygon
+from controller.footsteps import (
+    Footstep,
+    FootstepPlan,
+    FootstepPlanError,
+    signed_distance_inside_polygon,
+)
 from controller.gait_config import GaitConfig, load_gait_config
 from controller.preview import PreviewGains
 from controller.walk_pattern import PatternSample, WalkPattern, WalkPatternError
@@ -252,3 +257,36 @@ def test_zmp_reference_values() -> None:
     assert reference.at(t_mid) == pytest.approx(np.mean([stance_point, landing_point], 0))
     # long after the end: the final midpoint
     assert reference.at(plan.t_end + 10.0) == pytest.approx([0.8 + 0.02, 0.0], abs=1e-12)
+
+
+def test_zmp_reference_rolls_heel_to_toe_and_reshapes_only_after_the_lead() -> None:
+    """With a roll the single-support reference moves at constant speed from forward - roll/2
+    at lift-off to forward + roll/2 at touch-down, and the double support ends on the heel
+    point; a step's own shape (reshape_future_steps) adds to it, never changing the
+    reference before t_now + L."""
+    config = GaitConfig(n_steps=8, zmp_offset_in_foot=(0.01, 0.0), zmp_roll_in_foot=0.06)
+    plan = FootstepPlan.from_gait(config, LEFT, RIGHT)
+    reference = ZmpReference(plan, 0.001, 10, zmp_offset_in_foot=(0.01, 0.0), roll_in_foot=0.06)
+    step = plan.steps[1]  # the right foot (0.2, -0.095) carries
+    for s in np.linspace(0.0, 1.0, 5):
+        t = step.t_liftoff + s * step.single_support_duration
+        assert reference.at(t) == pytest.approx([0.2 + 0.01 - 0.03 + 0.06 * s, -0.095], abs=1e-12)
+    t_now, lead = 2.0, 1.2
+    before = reference.sample(np.arange(0.0, t_now + lead, 0.001))
+    i0 = plan.reshape_future_steps(t_now, 0.04, 0.02, lead_time=lead)
+    assert plan.steps[i0].t_double_support_start > t_now + lead
+    assert plan.steps[i0 - 1].t_double_support_start <= t_now + lead
+    after = reference.sample(np.arange(0.0, t_now + lead, 0.001))
+    assert np.array_equal(before, after)
+    step = plan.steps[i0]
+    sign = -1.0 if step.stance.side == "left" else 1.0  # inward: towards the other foot
+    for s in (0.0, 0.5, 1.0):
+        t = step.t_liftoff + s * step.single_support_duration
+        expected = [
+            step.stance.x_in_world + 0.01 - 0.05 + 0.1 * s,
+            step.stance.y_in_world + sign * 0.02,
+        ]
+        assert reference.at(t) == pytest.approx(expected, abs=1e-12)
+    assert all(plan.steps[i].zmp_roll == 0.0 for i in range(i0))
+    with pytest.raises(FootstepPlanError, match=r"zmp_roll = -0\.1"):
+        plan.reshape_future_steps(t_now, -0.1, 0.0)
