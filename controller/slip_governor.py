@@ -1,6 +1,6 @@
 r"""Slip-aware slow-down of the walk: a governor with hysteresis and a friction check of plans.
 
-Issue 5. The slip predictor (:mod:`estimation.slip_predictor`, Hashlamon et al. 2015, Eqs.
+The slip predictor (:mod:`estimation.slip_predictor`, Hashlamon et al. 2015, Eqs.
 51-62) gives every tick, for each foot, a state in {0 ``no_slip``, 1 ``tends_to_slip``, 2
 ``slipping``} (:class:`estimation.friction_estimator.SlipState`) and an estimate of the
 friction coefficient. This module turns them into a slower gait.
@@ -29,6 +29,19 @@ Why it lowers the friction a step needs: under the LIPM the horizontal ground re
 end of a swing, and longer swings and double supports give the CoM the time to move over the
 next support before the ZMP gets there (measured on the default walk: peak
 :math:`|\ddot c|/g` 0.13 at :math:`\sigma = 1`, 0.095 at 0.8, 0.062 at 0.6, 0.033 at 0.4).
+
+Low-friction shape
+------------------
+Slowing down is not the only way to need less friction. With ``zmp_roll`` or ``zmp_inward``
+set, the governor has a second gait at every level, its *low-friction shape*: the
+single-support ZMP reference rolls :math:`\lambda(\sigma)` ``zmp_roll`` from heel to toe
+during the swing (the CoM moves forward a step length, and a ZMP that follows it keeps
+:math:`|c_x - p_x|` small) and sits ``zmp_inward`` nearer the other foot (less lateral sway);
+see :attr:`~controller.footsteps.PlannedStep.zmp_roll`. On the brisk gait at full speed the
+shape with a 0.14 m roll and 4 cm inward halves the planned :math:`\max |\ddot c|/g`
+(0.174 to 0.084, at no cost in speed): the plan check tries it before any slow-down
+(:meth:`SlipGovernor.set_shape`). The shape leaves less of the sole to the balance feedback,
+so it is taken off again once the nominal shape passes with ``raise_margin`` to spare.
 
 Edits of the plan
 -----------------
@@ -66,6 +79,11 @@ no friction to lose). A foot is *flagged* when its state is ``tends_to_slip`` or
   the last flag at :math:`t_f` the nominal gait is back at
   :math:`t_f + T_{release} + (\lceil (1 - \sigma)/\Delta \rceil - 1) T_{interval}`, the plan
   following one lead time later: "when the floor gets better, the speed comes back".
+
+``attack_on`` chooses which states count as flags: both (``"flags"``), only a detected slip
+(``"slips"``: a tends-to-slip foot is left to its tightened cone and to the plan check), or
+none (``"nothing"``: the plan check alone sets the speed from the estimate, which persists;
+:meth:`SlipGovernor.attack` still acts when called).
 
 So a flag signal that alternates faster than ``trigger_time`` does nothing, and one that
 alternates faster than ``release_time`` only ever lowers the level: no chattering. On a floor
@@ -114,7 +132,9 @@ between :math:`\sigma = 1` and 0.72), so that part is reported
 exceeds the limit) but does not steer the check: no level of :math:`\sigma` can fix it.
 
 :meth:`PlanCheck.ensure` (``mu_estimate``, ``margin``): if the plan needs more than
-``mu_estimate - margin``, candidate plans at :math:`\sigma \cdot s^k` (``shrink_factor``),
+``mu_estimate - margin``, the same level in the low-friction shape is tried first (if the
+governor has one and it is off: verdict ``"reshaped"`` when it passes), then candidate
+plans at :math:`\sigma \cdot s^k` (``shrink_factor``),
 clipped at :math:`\sigma_{min}`, are evaluated on copies of the plan until one passes; its
 :math:`\sigma` becomes the governor's ceiling. If even :math:`\sigma_{min}` fails, the ceiling
 goes to :math:`\sigma_{min}` and the verdict says ``"stop"``: the caller should stop stepping

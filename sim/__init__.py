@@ -1,5 +1,5 @@
 """Simulation: PyBullet worlds with mixed-friction floors, a SURALP-like biped (or Talos),
-realistic sensors and ground truth (issue 3; see ``sim/README.md``).
+realistic sensors and ground truth (see ``sim/README.md``).
 
 Modules, one concept each:
 

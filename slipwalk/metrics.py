@@ -1,4 +1,4 @@
-r"""Walk metrics from the simulator's ground truth in a per-tick walk log (issue 5).
+r"""Walk metrics from the simulator's ground truth in a per-tick walk log.
 
 :func:`compute_metrics` turns a walk log (a mapping of column name to numpy array, one row
 per control tick) into a flat, JSON-ready dict: slip events, the slip predictor's
