@@ -108,8 +108,6 @@ class SlipReactions:
         self.mu_nominal = mu_nominal
         self.dt = dt
         self.mu = {foot: mu_nominal for foot in FOOT_NAMES}
-        #: Per foot, the QP's yaw-moment bound per newton of load (m), or None (no bound).
-        self.torsion: dict[str, float] | None = None
         self.slip_reactions = 0
         self.stops = 0
         self.plan_checks = 0
@@ -166,12 +164,6 @@ class SlipReactions:
             # mu_suf = mu_c - mu_ms, with the margin capped at (1 - keep) mu_c.
             mu = max(e.mu_suf, keep * e.mu_c)
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
-        radius = cfg.tightening.torsion_radius
-        if radius > 0.0:
-            self.torsion = {
-                foot: radius * min(self.mu_nominal, max(floor, keep * estimates[foot].mu_c))
-                for foot in FOOT_NAMES
-            }
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
         probe_slipped = False

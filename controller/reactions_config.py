@@ -259,15 +259,6 @@ class TighteningConfig:
         gt=0.0,
         le=1.0,
     )
-    torsion_radius: float = setting(
-        0.0,
-        unit="m",
-        doc="the QP bounds each stance sole's yaw moment by keep_share * mu_c * this * F_N "
-        "with the estimate mu_c, in single support too (the torsional part of the friction "
-        "limit surface; a lone foot that cannot yaw the robot lets the trunk take the swing "
-        "leg's reaction); 0: only the corner cones bound it",
-        ge=0.0,
-    )
 
 
 @config_section

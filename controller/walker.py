@@ -254,11 +254,9 @@ class Walker:
                 sample.t, stance, estimates, m.com, m.com_velocity, loads=loads
             )
             internal_force = self.reactions.internal_force
-            torsion = self.reactions.torsion
             sample = self.pattern.sample  # a re-anchoring refreshes the references
         else:
             internal_force = None
-            torsion = None
 
         # Horizontal CoM: DCM feedback around the preview reference.
         w = self.omega
@@ -314,7 +312,6 @@ class Walker:
                 posture_acceleration=posture,
                 swing_acceleration=swing_acc,
                 internal_force=internal_force,
-                torsion=torsion,
             )
         )
         return WalkerOutput(

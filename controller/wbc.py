@@ -16,10 +16,7 @@ Hard constraints:
   :math:`\cos\theta_k f_x + \sin\theta_k f_y \le \mu \cos(\pi/N) f_z`, whose inscribed
   circle is the cone of :math:`\mu\cos(\pi/N)` and whose polygon lies inside the cone of
   :math:`\mu`; the coefficient is a per-foot input at every solve;
-* torque limits: :math:`\tau_{min} \le M_a \dot v + h_a - J_a^T f \le \tau_{max}`;
-* optionally (``QpTasks.torsion``) each stance sole's yaw moment about its centre,
-  :math:`|\sum_i (r_i \times f_i)_z| \le \tau \sum_i f_{z,i}`: the torsional part of the
-  friction limit surface, which the corner cones bound only at the nominal coefficient.
+* torque limits: :math:`\tau_{min} \le M_a \dot v + h_a - J_a^T f \le \tau_{max}`.
 
 Tasks are weighted least-squares terms :math:`w\,\|A \dot v - b\|^2` (CoM, swing foot,
 trunk orientation, posture), plus small regularizations of the forces and accelerations.
@@ -162,10 +159,6 @@ class QpTasks:
             ``magnitude`` (N) that the floor applies to ``foot`` towards the other foot, and
             to the other foot back, with ``foot``'s centre of pressure moved forward by a
             ``couple`` (N m) (:func:`internal_force_pair`); None or in single support: none.
-        torsion: Per stance foot, the largest yaw moment about the sole centre the floor may
-            apply per newton of the foot's load (m), |M_z| <= tau F_N (the torsional part of
-            the friction limit surface: tau = mu rho for a torsional friction radius rho); a
-            foot left out, or None: unbounded (the corner cones still bound it).
     """
 
     stance: tuple[str, ...]
@@ -175,7 +168,6 @@ class QpTasks:
     posture_acceleration: FloatArray
     swing_acceleration: dict[str, FloatArray] = field(default_factory=dict)
     internal_force: tuple[str, float, float] | None = None
-    torsion: dict[str, float] | None = None
 
 
 @dataclass
@@ -220,8 +212,7 @@ class _Structure:
         self.n = n = nv + 3 * nc
         self.n_eq = n_eq = 6 + 6 * len(stance)
         self.n_cone = nc * (facets + 1)
-        self.n_torsion_row = self.n_cone + n_joints  # then two yaw-moment rows per foot
-        self.n_in = n_in = self.n_torsion_row + 2 * len(stance)
+        self.n_in = n_in = self.n_cone + n_joints
         self.qp: proxsuite.proxqp.dense.QP | None = None
         self.solved_once = False
         self.H = np.zeros((n, n))
@@ -240,8 +231,6 @@ class _Structure:
         self.x_equality = np.zeros(n)
         self.base_coupling = np.zeros((nv, nv + 1))
         self.mu = np.zeros(len(stance))  # per foot, this solve's friction coefficient
-        self.torsion = np.full(len(stance), np.inf)  # per foot, |M_z| <= torsion F_N (m)
-        self.torsion_moment = np.zeros((len(stance), 3 * nc))  # M_z of each foot's corners
         self.corner_cone_offset = np.zeros(nc)  # mu cos(pi/N) of each corner's foot
         theta = 2.0 * np.pi * np.arange(facets) / facets
         self.facet_normals = np.vstack([np.cos(theta), np.sin(theta)])  # (2, N)
@@ -326,19 +315,6 @@ class WholeBodyQP:
                 raise ValueError(f"friction coefficient of the {foot} foot must be >= 0, got {mu}")
             st.mu[k] = mu
             st.corner_cone_offset[4 * k : 4 * k + 4] = mu * self._cone_factor
-            tau = math.inf if tasks.torsion is None else tasks.torsion.get(foot, math.inf)
-            if not (tau >= 0.0):
-                raise ValueError(f"torsion limit of the {foot} foot must be >= 0, got {tau}")
-            st.torsion[k] = tau
-            row = st.torsion_moment[k]
-            row[:] = 0.0
-            if math.isfinite(tau):
-                # M_z about the sole centre: sum over corners of r_x f_y - r_y f_x.
-                r = m.corners_in_foot @ m.frames[foot].rotation_to_world.T
-                for i in range(4):
-                    col = 3 * (4 * k + i)
-                    row[col] = -r[i, 1]
-                    row[col + 1] = r[i, 0]
         nv = m.nv
         jv = m.joint_v_select  # controller joints -> velocity indices (a slice if contiguous)
         jc = st.jc
@@ -456,28 +432,11 @@ class WholeBodyQP:
         for k in range(len(st.stance)):
             C[st.mu_rows[k], st.mu_col[k]] = -st.mu[k] * self._cone_factor * s
         r = st.n_cone
-        n_t = st.n_torsion_row
-        C[r:n_t, :nv] = m.M[jv]
-        np.multiply(jc[:, jv].T, -s, out=C[r:n_t, nv:])
+        C[r:, :nv] = m.M[jv]
+        np.multiply(jc[:, jv].T, -s, out=C[r:, nv:])
         h_a = m.h[jv]
-        np.subtract(-m.torque_limits, h_a, out=lo[r:n_t])
-        np.subtract(m.torque_limits, h_a, out=hi[r:n_t])
-        # Yaw moments: +-M_z - torsion F_N <= 0, F_N the sum of the foot's corner fz.
-        C[n_t:, :nv] = 0.0
-        for k in range(len(st.stance)):
-            up, down = C[n_t + 2 * k, nv:], C[n_t + 2 * k + 1, nv:]
-            tau = st.torsion[k]
-            if math.isfinite(tau):
-                np.multiply(st.torsion_moment[k], s, out=up)
-                np.multiply(st.torsion_moment[k], -s, out=down)
-                fz = slice(3 * 4 * k + 2, 3 * 4 * (k + 1), 3)
-                up[fz] -= tau * s
-                down[fz] -= tau * s
-                hi[n_t + 2 * k : n_t + 2 * k + 2] = 0.0
-            else:
-                up[:] = 0.0
-                down[:] = 0.0
-                hi[n_t + 2 * k : n_t + 2 * k + 2] = np.inf
+        np.subtract(-m.torque_limits, h_a, out=lo[r:])
+        np.subtract(m.torque_limits, h_a, out=hi[r:])
         st.full_problem = True
 
     def complete_problem(self, stance: tuple[str, ...]) -> None:
@@ -562,12 +521,6 @@ class WholeBodyQP:
             and np.all(np.abs(torques) <= m.torque_limits + tol)
         ):
             return None  # an inequality is active (or x is not finite): ProxQP's turn
-        for k in range(len(st.stance)):
-            tau = st.torsion[k]
-            if math.isfinite(tau):
-                load = float(np.sum(forces[4 * k : 4 * k + 4, 2]))
-                if abs(float(st.torsion_moment[k] @ f)) > tau * load + tol:
-                    return None
         return x, torques
 
     def _solve(self, st: _Structure) -> tuple[FloatArray, int, bool]:

@@ -362,36 +362,3 @@ def test_internal_force_stays_inside_the_cones(standing) -> None:
     assert result.path == "proxqp"
     assert_cones(result, 0.05, cfg.cone_facets)
     np.testing.assert_allclose(total_force(result), [0.0, 0.0, m.mass * G], atol=0.5)
-
-
-@pytest.mark.parametrize("equality_first", [True, False])
-def test_torsion_bound_holds_and_the_trunk_gives_way(
-    standing: RobotModel, equality_first: bool
-) -> None:
-    """A lone stance foot asked for a trunk yaw acceleration: the floor must supply the yaw
-    moment. Unbounded, the sole's moment about its centre exceeds 1.5 tau F_N for tau = 4 mm;
-    with the bound, |M_z| <= tau F_N holds (both QP paths) and is active (the QP gets the
-    trunk's yaw from the swing leg's counter-rotation instead)."""
-    cfg = ControllerConfig()
-    cfg = replace(cfg, qp=replace(cfg.qp, equality_first=equality_first))
-    qp = WholeBodyQP(standing, cfg)
-    request = replace(
-        tasks(standing, stance=("left",)), trunk_angular_acceleration=np.array([0.0, 0.0, 8.0])
-    )
-    centre = standing.frames["left"].position_in_world
-    corners = standing.corners_in_foot @ standing.frames["left"].rotation_to_world.T + centre
-
-    def yaw_moment_and_load(result) -> tuple[float, float]:
-        f = result.forces["left"]
-        r = corners - centre
-        return float(np.sum(r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0])), float(f[:, 2].sum())
-
-    free = qp.solve(request)
-    m_free, load = yaw_moment_and_load(free)
-    tau = 0.004
-    assert free.ok and abs(m_free) > 1.5 * tau * load
-    bounded = qp.solve(replace(request, torsion={"left": tau}))
-    m_bounded, load = yaw_moment_and_load(bounded)
-    assert bounded.ok and bounded.path == "proxqp"
-    assert abs(m_bounded) <= tau * load * (1.0 + 1e-3) + 1e-3
-    assert abs(m_bounded) >= 0.95 * tau * load  # the bound is active, not over-tight
