@@ -253,6 +253,7 @@ def course_summary(
                     "false_alarms_per_step": _mean(r.get("false_alarms_per_step") for r in ok),
                     "controller_utilization": _mean(r.get("controller_utilization") for r in ok),
                     "mu_error_mae": _mean(r.get("mu_error_mae") for r in ok),
+                    "mu_error_mae_patches": _mean(r.get("mu_error_mae_patches") for r in ok),
                 }
             )
         per_mode[mode] = {

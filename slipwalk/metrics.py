@@ -601,6 +601,7 @@ def _figures(tally: _Tally) -> dict[str, Any]:
     lead_times = [float(e.lead_time_s) for e in predicted if e.lead_time_s is not None]
     false_alarms = tally.flag_runs - tally.true_flag_runs
     errors = np.array([e.error for e in tally.mu_errors], dtype=np.float64)
+    on_patches = np.array([e.error for e in tally.mu_errors if e.patch >= 0], dtype=np.float64)
     by_patch: dict[int, list[float]] = {}
     for e in tally.mu_errors:
         by_patch.setdefault(e.patch, []).append(abs(e.error))
@@ -627,6 +628,9 @@ def _figures(tally: _Tally) -> dict[str, Any]:
         "mu_error_count": int(errors.size),
         "mu_error_mae": float(np.mean(np.abs(errors))) if errors.size else None,
         "mu_error_mean": float(np.mean(errors)) if errors.size else None,
+        "mu_error_mae_patches": (
+            float(np.mean(np.abs(on_patches))) if on_patches.size else None
+        ),
         "mu_error_by_patch": {str(p): float(np.mean(v)) for p, v in sorted(by_patch.items())},
         "lower_bound_samples": lb_all,
         "lower_bound_ok_share": _ratio(lb_ok, lb_all),

@@ -66,6 +66,7 @@ METRIC_FIELDS = (
     "false_alarms_per_step",
     "controller_utilization",
     "mu_error_mae",
+    "mu_error_mae_patches",
     "lower_bound_ok_share",
     "qp_failures",
     "slip_reactions",

@@ -60,6 +60,7 @@ _RUN_COLUMNS = (
     "precision",
     "false_alarms_per_step",
     "mu_error_mae",
+    "mu_error_mae_patches",
     "error",
 )
 

@@ -308,6 +308,7 @@ def test_mu_error_where_slipped_and_lower_bound_elsewhere() -> None:
     assert m["mu_error_mean"] == pytest.approx(-0.02, abs=TOL)
     assert m["mu_error_by_patch"].keys() == {"0"}
     assert m["mu_error_by_patch"]["0"] == pytest.approx(0.02, abs=TOL)
+    assert m["mu_error_mae_patches"] == pytest.approx(0.02, abs=TOL)  # a patch, not the base
     assert m["right"]["mu_error_mae"] is None and m["right"]["mu_error_by_patch"] == {}
 
     assert m["left"]["lower_bound_ok_share_by_patch"] == {"-1": 1.0}
