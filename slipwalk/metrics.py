@@ -628,9 +628,7 @@ def _figures(tally: _Tally) -> dict[str, Any]:
         "mu_error_count": int(errors.size),
         "mu_error_mae": float(np.mean(np.abs(errors))) if errors.size else None,
         "mu_error_mean": float(np.mean(errors)) if errors.size else None,
-        "mu_error_mae_patches": (
-            float(np.mean(np.abs(on_patches))) if on_patches.size else None
-        ),
+        "mu_error_mae_patches": (float(np.mean(np.abs(on_patches))) if on_patches.size else None),
         "mu_error_by_patch": {str(p): float(np.mean(v)) for p, v in sorted(by_patch.items())},
         "lower_bound_samples": lb_all,
         "lower_bound_ok_share": _ratio(lb_ok, lb_all),

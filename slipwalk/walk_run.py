@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,9 @@ from slipwalk.progress import ProgressBar
 from slipwalk.runlog import Column, RunLogWriter, read_run_log
 from slipwalk.settings import Settings
 
-__all__ = ["log_columns", "run_walk", "walk_metrics"]
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = ["log_columns", "run_walk", "slip_reaction_latencies", "walk_metrics"]
 
 logger = logging.getLogger(__name__)
 
@@ -245,6 +248,45 @@ class _Logger:
         self.writer.commit()
 
 
+def slip_reaction_latencies(log: Mapping[str, npt.NDArray[Any]]) -> tuple[FloatArray, int]:
+    """How long the controller keeps asking a slipping foot for more than the new estimate.
+
+    For each onset of a detected slip (the predictor's ``slip_detected`` rising on a foot the
+    controller has in stance), the time (s) from the onset to the first tick of the same
+    stance at which the detector is quiet and the foot's QP force ratio
+    :math:`|f_t| / f_n` (``qp_force``) is at or below its Coulomb estimate (``mu_estimate``).
+
+    Returns:
+        The latencies (s), and the number of onsets whose stance ended first.
+    """
+    t = np.asarray(log["t"], dtype=np.float64)
+    out: list[float] = []
+    unreached = 0
+    for f in FOOT_NAMES:
+        stance = np.asarray(log[f"{f}.stance"], dtype=bool)
+        detected = np.asarray(log[f"{f}.slip_detected"], dtype=bool) & stance
+        force = np.asarray(log[f"{f}.qp_force"], dtype=np.float64)
+        mu = np.asarray(log[f"{f}.mu_estimate"], dtype=np.float64)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.hypot(force[:, 0], force[:, 1]) / force[:, 2]
+        reached = stance & ~detected & (force[:, 2] > 0.0) & (ratio <= mu)
+        starts, ends = _runs(stance)
+        for onset in np.flatnonzero(detected & ~np.r_[False, detected[:-1]]):
+            end = int(ends[np.searchsorted(starts, onset, side="right") - 1])
+            hits = np.flatnonzero(reached[onset:end])
+            if hits.size:
+                out.append(float(t[onset + int(hits[0])] - t[onset]))
+            else:
+                unreached += 1
+    return np.array(out), unreached
+
+
+def _runs(mask: npt.NDArray[np.bool_]) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Start and end (exclusive) indices of the runs of True in ``mask``."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return edges[::2], edges[1::2]
+
+
 def _duration(settings: Settings, loop: ClosedLoop) -> tuple[float, bool]:
     """(simulated time to run, whether it ends when the walk finishes)."""
     if settings.run.duration > 0.0:
@@ -377,6 +419,7 @@ def walk_metrics(
             on = log[f"{f}.probe_force"] > 0.0
             probe_slip += float(np.sum(log[f"{f}.sliding_speed"][on].astype(np.float64)))
     probe_slip *= settings.sim.dt_physics
+    latencies, unreached = slip_reaction_latencies(log)
     margins = np.concatenate([log[f"{f}.qp_cone_margin"] for f in FOOT_NAMES])
     margins = margins[np.isfinite(margins)]
     # Single support: one foot on the ground for the controller (the plan's phase can say
@@ -415,6 +458,9 @@ def walk_metrics(
         "physics_us_median": float(np.median(log["physics_us"])) if len(control) else None,
         "real_time_factor": sim_time / wall_seconds if wall_seconds > 0 else None,
         "probe_slip_distance_m": probe_slip,
+        "slip_reaction_latency_s_median": float(np.median(latencies)) if latencies.size else None,
+        "slip_reaction_latency_s_max": float(np.max(latencies)) if latencies.size else None,
+        "slip_reactions_unreached": unreached,
         "qp_cone_violations": int(np.count_nonzero(margins < -1e-3)),
         "qp_cone_min_margin_n": float(margins.min()) if margins.size else None,
         "sim_force_outside_cone_share": leave / stance_ticks if stance_ticks else None,

@@ -21,7 +21,7 @@ from slipwalk.closed_loop import ClosedLoop
 from slipwalk.config import load_config
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
-from slipwalk.walk_run import run_walk
+from slipwalk.walk_run import run_walk, slip_reaction_latencies
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 
@@ -241,3 +241,38 @@ def test_a_log_replay_refuses_the_model_force_source(tmp_path: Path, capsys) -> 
     )
     assert status == 2
     assert "force_source" in capsys.readouterr().err
+
+
+def test_slip_reaction_latency_counts_from_onset_to_a_ratio_within_the_estimate() -> None:
+    """A scripted log: a stance of 100 ticks on the left foot, a detected slip at ticks 20-29
+    while the QP asks a ratio of 0.3 against an estimate that drops to 0.1 at tick 30; the
+    ratio comes down to 0.08 at tick 35: latency 15 ms. A second slip at tick 90 that is
+    never answered before lift-off at tick 100 is counted as unreached."""
+    n = 120
+    t = np.arange(n) * 1e-3
+    stance = np.zeros(n, dtype=bool)
+    stance[0:100] = True
+    detected = np.zeros(n, dtype=bool)
+    detected[20:30] = True
+    detected[90:95] = True
+    ratio = np.full(n, 0.3)
+    ratio[35:90] = 0.08
+    mu = np.where(np.arange(n) < 30, 0.8, 0.1)
+    force = np.stack([ratio * 500.0, np.zeros(n), np.full(n, 500.0)], axis=1)
+    quiet = {
+        "right.stance": np.zeros(n, dtype=bool),
+        "right.slip_detected": np.zeros(n, dtype=bool),
+        "right.qp_force": np.zeros((n, 3)),
+        "right.mu_estimate": np.full(n, 0.8),
+    }
+    log = {
+        "t": t,
+        "left.stance": stance,
+        "left.slip_detected": detected,
+        "left.qp_force": force,
+        "left.mu_estimate": mu,
+        **quiet,
+    }
+    latencies, unreached = slip_reaction_latencies(log)
+    np.testing.assert_allclose(latencies, [0.015], atol=1e-12)
+    assert unreached == 1
