@@ -226,8 +226,8 @@ class SlipReactions:
     def _check(
         self, t: float, estimates: Mapping[str, FootEstimate], stance: tuple[str, ...]
     ) -> None:
-        check = self.check
-        if check is None or not stance:
+        check, governor = self.check, self.governor
+        if check is None or governor is None or not stance:
             return
         mu_low = min(estimates[f].mu_c for f in stance)
         verdict = check.ensure(mu_low)
@@ -235,10 +235,13 @@ class SlipReactions:
         self._last_check_t = t
         self._last_check_mu = mu_low
         if verdict.action == "stop":
+            # No plan passes: the slowest gait (the check kept the least demanding plan of
+            # its candidates, which on the way down may be a faster one).
             self.stops += 1
+            governor.slowest(t)
             logger.info(
-                "t = %.3f s: even the slowest gait needs %.3f > %.3f: slowest gait kept",
+                "t = %.3f s: every candidate needs more than %.3f (the least %.3f): slowest gait",
                 t,
-                verdict.required_friction,
                 verdict.friction_limit,
+                verdict.required_friction,
             )

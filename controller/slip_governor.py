@@ -188,7 +188,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 FloatArray = npt.NDArray[np.float64]
-ChangeCause = Literal["attack", "slip_attack", "release", "ceiling", "rebase"]
+ChangeCause = Literal["attack", "slip_attack", "release", "ceiling", "rebase", "slowest"]
 VerdictAction = Literal["proceed", "reshaped", "slowed", "stop"]
 
 _TIME_TOLERANCE = 1e-9  # s: comparisons of times built from ticks
@@ -568,6 +568,17 @@ class SlipGovernor:
             return False
         self._level = level
         return self._refresh(t, "slip_attack" if slipping else "attack")
+
+    def slowest(self, t: float) -> bool:
+        """Drop the level to ``sigma_min`` now (no plan passes the friction check: walk the
+        slowest gait); the release then waits ``release_time`` from ``t`` like after a flag.
+
+        Returns:
+            True if the effective level changed (the plan was edited).
+        """
+        self._t_last_flag = max(self._t_last_flag, t)
+        self._level = self._config.sigma_min
+        return self._refresh(t, "slowest")
 
     def set_ceiling(self, t: float, ceiling: float) -> bool:
         """Set the level allowed by the plan check (clipped to [sigma_min, 1]).

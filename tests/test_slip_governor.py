@@ -705,3 +705,23 @@ def test_attack_on_chooses_which_states_lower_the_level(
         assert (governor.sigma < 1.0) == (state in attacked_by)
         assert governor.attack(5.0, slipping=True) or governor.sigma == governor.config.sigma_min
         assert governor.sigma < 1.0
+
+
+def test_slowest_drops_to_sigma_min_and_waits_to_release() -> None:
+    """slowest(): the level goes to sigma_min at once and, like a flag, restarts the wait
+    before a release (release_time)."""
+    config = GovernorConfig()
+    plan = _plan(12)
+    governor = SlipGovernor(plan, config)
+    _drive(governor, 0, _tick(1.0), lambda k: NO_SLIP)
+    assert governor.slowest(1.0)
+    assert governor.sigma == config.sigma_min and governor.history[-1].cause == "slowest"
+    sigmas = _drive(governor, _tick(1.0) + 1, _tick(1.0 + config.release_time) - 1, _episode(0, 0))
+    assert max(sigmas) == config.sigma_min
+    _drive(
+        governor,
+        _tick(1.0 + config.release_time),
+        _tick(1.0 + config.release_time) + 2,
+        _episode(0, 0),
+    )
+    assert governor.sigma > config.sigma_min
