@@ -182,7 +182,8 @@ class ClosedLoop:
             for i in range(2)
         ]
         self._sole_detector = self.predictors[0].needs_sole_force
-        self._torsion = s.estimator.torsion_radius > 0.0
+        # The sole's torsion needs the ankle sensor's moments (the model's wrenches have none).
+        self._torsion = s.estimator.torsion_radius > 0.0 and s.estimator.force_source == "ankle"
         self._ankle_height = abs(d.ankle_in_foot[0][2])  # m, the F/T sensor above the sole
         # Section 4.3: F_t and F_N from the floating-base model instead of the ankle sensor.
         self._force_model = (
@@ -261,11 +262,11 @@ class ClosedLoop:
         for i, p in enumerate(self.predictors):
             w = ankle[i]
             a = r.foot_specific_force_in_foot[i]
-            torsion = (
-                sole_torsion(w[0], w[1], w[2], w[3], w[4], w[5], self._ankle_height)
-                if self._torsion
-                else 0.0
-            )
+            torsion = 0.0
+            if self._torsion:
+                torsion = sole_torsion(w[0], w[1], w[2], w[3], w[4], w[5], self._ankle_height)
+                if not math.isfinite(torsion):  # an unloaded foot: no centre of pressure
+                    torsion = 0.0
             if self._sole_detector:
                 sole = r.sole_forces_in_foot[i]
                 p.update(

@@ -214,7 +214,9 @@ def test_tune_exports_and_holdout(tmp_path: Path, walks: Walks) -> None:
     first = trials[0].user_attrs["config_values"]
     assert trials[0].user_attrs.get("baseline") is True
     assert first["reactions.governor.sigma_min"] == base.reactions.governor.sigma_min
-    assert first["reactions.governor.slip_attack_factor"] == 0.6
+    assert (
+        first["reactions.governor.slip_attack_factor"] == base.reactions.governor.slip_attack_factor
+    )
     for t in trials:
         values = t.user_attrs["config_values"]
         a = base.reactions.governor.attack_factor
