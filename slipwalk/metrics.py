@@ -107,6 +107,7 @@ __all__ = [
     "MuError",
     "SlipEvent",
     "compute_metrics",
+    "mask_runs",
     "walking_metrics",
 ]
 
@@ -403,7 +404,7 @@ def _check_goal(goal_distance: float | None) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def _runs(mask: BoolArray) -> tuple[IndexArray, IndexArray]:
+def mask_runs(mask: BoolArray) -> tuple[IndexArray, IndexArray]:
     """Maximal runs of true ticks, as (starts, one-past-ends) index arrays."""
     padded = np.concatenate(([False], mask, [False]))
     change = np.flatnonzero(padded[1:] != padded[:-1])
@@ -442,7 +443,7 @@ def _analyse_foot(
     n = t.size
     t_end = t + dt
     stance = foot.stance
-    stance_starts, stance_ends = _runs(stance)
+    stance_starts, stance_ends = mask_runs(stance)
     first_of_stance = np.zeros(n, dtype=np.int64)
     first_of_stance[stance_starts] = 1
     stance_id = np.where(stance, np.cumsum(first_of_stance) - 1, -1)
@@ -450,7 +451,7 @@ def _analyse_foot(
     # Slip events.
     speed = np.nan_to_num(foot.sliding_speed, nan=0.0)
     sliding = stance & (speed > config.slip_speed)
-    a, b = _runs(sliding)
+    a, b = mask_runs(sliding)
     if a.size:
         keep = t_end[b - 1] - t[a] >= config.slip_min_duration - TIME_TOLERANCE
         a, b = a[keep], b[keep]
@@ -491,7 +492,7 @@ def _analyse_foot(
     ]
 
     # Precision: the first event that ends after the run starts decides (events are ordered).
-    fa, fb = _runs(flag)
+    fa, fb = mask_runs(flag)
     if m and fa.size:
         nxt = np.searchsorted(b, fa, side="right")
         has = nxt < m

@@ -24,6 +24,7 @@ from controller.robot_model import FOOT_NAMES
 from controller.walker import WalkerOutput
 from controller.wbc import friction_cone_rows
 from slipwalk.closed_loop import ClosedLoop
+from slipwalk.metrics import mask_runs
 from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
 from slipwalk.progress import ProgressBar
 from slipwalk.runlog import Column, RunLogWriter, read_run_log
@@ -270,7 +271,7 @@ def slip_reaction_latencies(log: Mapping[str, npt.NDArray[Any]]) -> tuple[FloatA
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = np.hypot(force[:, 0], force[:, 1]) / force[:, 2]
         reached = stance & ~detected & (force[:, 2] > 0.0) & (ratio <= mu)
-        starts, ends = _runs(stance)
+        starts, ends = mask_runs(stance)
         for onset in np.flatnonzero(detected & ~np.r_[False, detected[:-1]]):
             end = int(ends[np.searchsorted(starts, onset, side="right") - 1])
             hits = np.flatnonzero(reached[onset:end])
@@ -279,12 +280,6 @@ def slip_reaction_latencies(log: Mapping[str, npt.NDArray[Any]]) -> tuple[FloatA
             else:
                 unreached += 1
     return np.array(out), unreached
-
-
-def _runs(mask: npt.NDArray[np.bool_]) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
-    """Start and end (exclusive) indices of the runs of True in ``mask``."""
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
-    return edges[::2], edges[1::2]
 
 
 def _duration(settings: Settings, loop: ClosedLoop) -> tuple[float, bool]:
