@@ -114,6 +114,7 @@ class FootSlipPredictor:
         "_fz_min",
         "_m_f",
         "_norm",
+        "_per_slip",
         "_quantile",
         "_recovery",
         "_recovery_delay_samples",
@@ -127,7 +128,6 @@ class FootSlipPredictor:
         "_thr_contact",
         "_thr_force",
         "_tr",
-        "_use_median",
         "axes",
         "axis_names",
         "axis_states",
@@ -161,9 +161,9 @@ class FootSlipPredictor:
         self._contact_samples = 0
         self._det_counts = [0] * len(self.axis_names)
         self._rho = config.torsion_radius
-        self._use_median = config.slip_statistic != "min"
-        self._quantile = 0.5 if config.slip_statistic == "median" else config.slip_quantile
-        self._statistic = _median if config.slip_statistic == "median" else self._upper
+        self._per_slip = config.slip_statistic != "min"
+        self._quantile = config.slip_quantile  # used by "quantile" only
+        self._statistic = _median if config.slip_statistic == "median" else self._slip_quantile
         self._slip_buffers: list[list[float]] = [[] for _ in self.axis_names]
         self._static_reset = config.static_reset_on_slip
         self._stance_peaks = [0.0] * len(self.axis_names)
@@ -175,7 +175,7 @@ class FootSlipPredictor:
         self.invalid_count = 0
         self.samples = 0
 
-    def _upper(self, values: list[float]) -> float:
+    def _slip_quantile(self, values: list[float]) -> float:
         return _quantile(values, self._quantile)
 
     def _slipped(self, i: int, f_f: float) -> None:
@@ -321,7 +321,7 @@ class FootSlipPredictor:
                 worst = s
             if det:
                 any_detected = True
-                if self._use_median:
+                if self._per_slip:
                     buffer = self._slip_buffers[i]
                     buffer.append(f[i] * scale)
                     if len(buffer) >= _MAX_SLIP_SAMPLES:
