@@ -968,7 +968,7 @@ def support_polygon_in_world(
 
 def convex_hull(points: FloatArray) -> FloatArray:
     """Andrew's monotone chain; counter-clockwise, no repeated end point."""
-    pts = sorted({(float(p[0]), float(p[1])) for p in points})
+    pts = sorted({(p[0], p[1]) for p in np.asarray(points, dtype=np.float64).tolist()})
     if len(pts) <= 2:
         return np.array(pts)
 
@@ -991,7 +991,7 @@ def convex_hull(points: FloatArray) -> FloatArray:
 def signed_distance_inside_polygon(point: FloatArray, polygon: FloatArray) -> float:
     """Distance (m) from ``point`` to the boundary of the convex, counter-clockwise
     ``polygon``: positive inside, negative outside (then a lower bound of the distance)."""
-    edges = np.roll(polygon, -1, axis=0) - polygon
+    edges = np.concatenate((polygon[1:], polygon[:1])) - polygon  # vertex i+1 - vertex i
     lengths = np.hypot(edges[:, 0], edges[:, 1])
     rel = point[None, :] - polygon
     inside = (edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]) / lengths

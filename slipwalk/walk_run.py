@@ -10,7 +10,9 @@ Outputs in the run folder:
 
 from __future__ import annotations
 
+import functools
 import logging
+import math
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -20,7 +22,7 @@ import numpy as np
 import numpy.typing as npt
 
 from controller.footsteps import convex_hull, signed_distance_inside_polygon
-from controller.robot_model import FOOT_NAMES
+from controller.robot_model import FOOT_NAMES, RobotModel
 from controller.walker import WalkerOutput
 from controller.wbc import friction_cone_rows
 from slipwalk.closed_loop import ClosedLoop
@@ -145,12 +147,24 @@ def _patch_index(patches: tuple[Any, ...], x: float, y: float) -> int:
 
 
 class _Logger:
-    """Fills one log row per tick from the loop's state."""
+    """Fills one log row per tick from the loop's state.
+
+    It runs inside the tick, so it looks every column up once (``self.foot_columns``: each
+    foot's arrays by their unprefixed name) and reuses the cone rows of recent mu values.
+    """
 
     def __init__(self, loop: ClosedLoop, writer: RunLogWriter) -> None:
         self.loop = loop
         self.writer = writer
         self.buf = writer.buffers
+        self.foot_columns = [
+            {
+                name.split(".", 1)[1]: array
+                for name, array in writer.buffers.items()
+                if name.startswith(f"{foot}.")
+            }
+            for foot in FOOT_NAMES
+        ]
         self.patches = loop.world.floor.patches
         self.facets = loop.settings.controller.cone_facets
         self.coefficient = loop.settings.estimator.domain == "coefficient"
@@ -191,62 +205,75 @@ class _Logger:
         b["zmp_command"][k] = out.zmp_command_in_world
         zmp = out.zmp_measured_in_world
         b["zmp_measured"][k] = zmp
-        if np.all(np.isfinite(zmp)):
-            # The support polygon of the feet the controller has on the ground, where the
-            # model puts their soles (not where the plan wanted them).
-            model = loop.model
-            corners = [
-                model.frames[f].position_in_world[:2]
-                + model.corners_in_foot[:, :2] @ model.frames[f].rotation_to_world[:2, :2].T
-                for f in out.stance
-            ]
-            polygon = convex_hull(np.concatenate(corners))
-            b["support_distance"][k] = signed_distance_inside_polygon(zmp, polygon)
-        else:
-            b["support_distance"][k] = np.nan
+        b["support_distance"][k] = (
+            _support_distance(loop.model, out.stance, zmp)
+            if math.isfinite(zmp[0]) and math.isfinite(zmp[1])
+            else math.nan
+        )
+        stance_sides = out.pattern.stance_sides
+        pair = out.internal_force
         for i, f in enumerate(FOOT_NAMES):
+            c = self.foot_columns[i]
             ft = truth.feet[i]
-            b[f"{f}.planned_stance"][k] = f in out.pattern.stance_sides
+            c["planned_stance"][k] = f in stance_sides
             in_stance = f in out.stance
-            b[f"{f}.stance"][k] = in_stance
-            b[f"{f}.wrench"][k] = reading.ankle_wrench_in_foot[i]
-            b[f"{f}.foot_accel"][k] = reading.foot_specific_force_in_foot[i]
+            c["stance"][k] = in_stance
+            c["wrench"][k] = reading.ankle_wrench_in_foot[i]
+            c["foot_accel"][k] = reading.foot_specific_force_in_foot[i]
             mu = out.mu[f]
-            b[f"{f}.mu_qp"][k] = mu
-            pair = out.internal_force
-            b[f"{f}.probe_force"][k] = pair[1] if pair is not None and pair[0] == f else 0.0
+            c["mu_qp"][k] = mu
+            c["probe_force"][k] = pair[1] if pair is not None and pair[0] == f else 0.0
             forces = qp.forces.get(f)
             if forces is not None:
-                b[f"{f}.qp_force"][k] = forces.sum(axis=0)
-                rows = friction_cone_rows(mu, self.facets)
-                b[f"{f}.qp_cone_margin"][k] = float(np.min(-(forces @ rows.T)))
+                c["qp_force"][k] = forces.sum(axis=0)
+                c["qp_cone_margin"][k] = float(np.min(-(forces @ _cone_rows(mu, self.facets).T)))
             else:
-                b[f"{f}.qp_force"][k] = 0.0 if not in_stance else np.nan
-                b[f"{f}.qp_cone_margin"][k] = np.nan
-            b[f"{f}.true_contact"][k] = ft.in_contact
-            b[f"{f}.true_force"][k] = ft.force_in_world
-            b[f"{f}.true_normal_force"][k] = ft.normal_force
-            b[f"{f}.true_tangential_force"][k] = ft.tangential_force
-            b[f"{f}.sliding_speed"][k] = ft.sliding_speed
-            b[f"{f}.true_mu"][k] = ft.mu
-            b[f"{f}.true_mu_static"][k] = ft.mu_static
+                c["qp_force"][k] = 0.0 if not in_stance else math.nan
+                c["qp_cone_margin"][k] = math.nan
+            c["true_contact"][k] = ft.in_contact
+            c["true_force"][k] = ft.force_in_world
+            c["true_normal_force"][k] = ft.normal_force
+            c["true_tangential_force"][k] = ft.tangential_force
+            c["sliding_speed"][k] = ft.sliding_speed
+            c["true_mu"][k] = ft.mu
+            c["true_mu_static"][k] = ft.mu_static
             p = ft.sole_position_in_world
-            b[f"{f}.sole_position"][k] = p
-            b[f"{f}.patch"][k] = _patch_index(self.patches, float(p[0]), float(p[1]))
+            c["sole_position"][k] = p
+            c["patch"][k] = _patch_index(self.patches, float(p[0]), float(p[1]))
             pred = loop.predictors[i]
-            b[f"{f}.est_contact"][k] = pred.contact
-            b[f"{f}.slip_detected"][k] = pred.slip_detected
-            b[f"{f}.state"][k] = pred.state
+            c["est_contact"][k] = pred.contact
+            c["slip_detected"][k] = pred.slip_detected
+            c["state"][k] = pred.state
             mu_c = min(axis.f_c for axis in pred.axes)
             if not self.coefficient:
                 mu_c /= max(float(reading.ankle_wrench_in_foot[i, 2]), self.contact_threshold)
-            b[f"{f}.mu_estimate"][k] = mu_c
+            c["mu_estimate"][k] = mu_c
+            est_c, est_s, est_st, est_suf = c["est_c"], c["est_s"], c["est_st"], c["est_suf"]
             for j, axis in enumerate(pred.axes):
-                b[f"{f}.est_c"][k, j] = axis.f_c
-                b[f"{f}.est_s"][k, j] = axis.f_s
-                b[f"{f}.est_st"][k, j] = axis.f_st
-                b[f"{f}.est_suf"][k, j] = axis.f_suf
+                est_c[k, j] = axis.f_c
+                est_s[k, j] = axis.f_s
+                est_st[k, j] = axis.f_st
+                est_suf[k, j] = axis.f_suf
         self.writer.commit()
+
+
+@functools.lru_cache(maxsize=16)
+def _cone_rows(mu: float, facets: int) -> FloatArray:
+    """:func:`friction_cone_rows`, kept for the mu values of the last ticks (read-only)."""
+    rows = friction_cone_rows(mu, facets)
+    rows.flags.writeable = False
+    return rows
+
+
+def _support_distance(model: RobotModel, stance: tuple[str, ...], zmp: FloatArray) -> float:
+    """Signed distance of ``zmp`` inside the support polygon of the ``stance`` feet, where
+    the model puts their soles (not where the plan wanted them)."""
+    corners = [
+        model.frames[f].position_in_world[:2]
+        + model.corners_in_foot[:, :2] @ model.frames[f].rotation_to_world[:2, :2].T
+        for f in stance
+    ]
+    return signed_distance_inside_polygon(zmp, convex_hull(np.concatenate(corners)))
 
 
 def slip_reaction_latencies(log: Mapping[str, npt.NDArray[Any]]) -> tuple[FloatArray, int]:

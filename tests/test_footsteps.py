@@ -13,6 +13,7 @@ from controller.footsteps import (
     Footstep,
     FootstepPlan,
     FootstepPlanError,
+    convex_hull,
     feet_overlap,
     signed_distance_inside_polygon,
     support_polygon_in_world,
@@ -248,6 +249,36 @@ def test_standing_plan_and_extension() -> None:
     last = walk.final_foot("left")
     walk.replace_future_steps(t_now, [Footstep("right", last.x_in_world, -0.095, 0.0)])
     assert walk.steps[-1].t_liftoff == pytest.approx(t_now + 0.18)
+
+
+def test_hull_and_distance_match_a_brute_force_reference() -> None:
+    """The monotone chain against the definition (every point on the inner side of every
+    hull edge, every hull vertex an input point), the signed distance against the distance
+    to the nearest edge segment, on random sole-like point sets."""
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        points = rng.normal(0.0, 0.2, (int(rng.integers(3, 9)), 2))
+        hull = convex_hull(points)
+        assert all(any(np.array_equal(v, p) for p in points) for v in hull)
+        edges = np.roll(hull, -1, axis=0) - hull
+        for a, e in zip(hull, edges, strict=True):
+            cross = e[0] * (points[:, 1] - a[1]) - e[1] * (points[:, 0] - a[0])
+            assert np.all(cross >= -1e-12)  # counter-clockwise, nothing outside
+        z = rng.normal(0.0, 0.2, 2)
+        to_segments = []
+        for a, e in zip(hull, edges, strict=True):
+            s = np.clip((z - a) @ e / (e @ e), 0.0, 1.0)
+            to_segments.append(float(np.linalg.norm(z - (a + s * e))))
+        inside = all(
+            e[0] * (z[1] - a[1]) - e[1] * (z[0] - a[0]) > 0.0
+            for a, e in zip(hull, edges, strict=True)
+        )
+        distance = signed_distance_inside_polygon(z, hull)
+        if inside:  # inside a convex polygon: the nearest boundary point is on the nearest edge
+            assert distance == pytest.approx(min(to_segments), abs=EXACT)
+        else:  # outside: negative, and no farther than the true distance
+            assert distance < 0.0
+            assert -distance <= min(to_segments) + EXACT
 
 
 def test_support_polygon_and_distance() -> None:
