@@ -30,6 +30,7 @@ the ankle force/torque sensors.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -169,6 +170,9 @@ class Walker:
         self._swing_acc = {foot: np.zeros(6) for foot in FOOT_NAMES}
         self._mu_default = {foot: gait.mu_nominal for foot in FOOT_NAMES}
         self.reactions: SlipReactions | None = None
+        #: Wall time (us) of the last tick's stages, for profiling: the model terms, the
+        #: walking pattern, the reactions (0 without them).
+        self.model_us = self.pattern_us = self.reactions_us = 0.0
         self._landing_velocity = np.array([0.0, 0.0, -self.landing_speed])
 
     # -- contacts --------------------------------------------------------------------------
@@ -234,6 +238,7 @@ class Walker:
                 the plan (:mod:`controller.reactions`).
         """
         m, cfg = self.model, self.config
+        t0 = time.perf_counter()
         q, v = m.pack_state(
             base.position_in_world,
             base.quaternion_xyzw,
@@ -243,7 +248,9 @@ class Walker:
             reading.joint_velocities,
         )
         m.update(q, v)
+        t1 = time.perf_counter()
         sample = self.pattern.update(reading.time)
+        t2 = time.perf_counter()
         loads = reading.ankle_wrench_in_foot[:, 2]
         if not np.isfinite(loads).all():  # (nan_to_num alone costs 15 us a tick)
             loads = np.nan_to_num(loads, nan=0.0)
@@ -257,6 +264,10 @@ class Walker:
             sample = self.pattern.sample  # a re-anchoring refreshes the references
         else:
             internal_force = None
+        t3 = time.perf_counter()
+        self.model_us = (t1 - t0) * 1e6
+        self.pattern_us = (t2 - t1) * 1e6
+        self.reactions_us = (t3 - t2) * 1e6
 
         # Horizontal CoM: DCM feedback around the preview reference.
         w = self.omega

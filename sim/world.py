@@ -95,6 +95,8 @@ class World:
         sim_config: ``[sim]``.
         reuse_buffers: The option above.
         last_physics_seconds: Wall time of the last ``stepSimulation`` call (s), for profiling.
+        last_read_seconds: Wall time of the last sensor and ground-truth read (s), for
+            profiling.
     """
 
     def __init__(
@@ -161,6 +163,7 @@ class World:
             self._truth_buffer = (tb.data, [tb[s] for s in self._truth_slices])
         self._pending_forces: list[tuple[int, list[float], list[float]]] = []
         self.last_physics_seconds = 0.0
+        self.last_read_seconds = 0.0
         self.reset()
 
     # ----------------------------------------------------------------------------------------
@@ -418,11 +421,14 @@ class World:
         self._pending_forces.clear()
         t0 = perf_counter()
         pb.stepSimulation(physicsClientId=cid)
-        self.last_physics_seconds = perf_counter() - t0
+        t1 = perf_counter()
+        self.last_physics_seconds = t1 - t0
         self._step += 1
         tau.flags.writeable = False
         clipped.flags.writeable = False
-        return self._read(tau, clipped)
+        result = self._read(tau, clipped)
+        self.last_read_seconds = perf_counter() - t1
+        return result
 
     # ----------------------------------------------------------------------------------------
     # Internals

@@ -2,7 +2,7 @@ r"""Benchmarks of the per-tick code (``slipwalk bench``): medians over repeated 
 
 Timings are wall-clock with ``time.perf_counter`` on the current machine (a busy neighbour
 moves them by tens of per cent: read them with the load average that
-:func:`machine_info` records). The 1 kHz control budget is 1000 us per tick. Four suites:
+:func:`machine_info` records). The 1 kHz control budget is 1000 us per tick. The suites:
 
 * ``estimator``: the slip predictor of both feet per tick, and batch replay
   (:func:`bench_estimator`).
@@ -19,6 +19,10 @@ moves them by tens of per cent: read them with the load average that
   (:mod:`controller.placo_dynamics`), and our walking pattern against placo's
   WalkPatternGenerator on the scenario's footsteps (:mod:`controller.placo_crosscheck`)
   (:func:`bench_placo`).
+* ``loop``: a walk with its log, every stage of the tick timed, and the whole step's ratio
+  to ``stepSimulation`` measured in the same run (:mod:`slipwalk.bench_loop`).
+* ``contact_force``: the paper's contact forces from the dynamic model against the
+  simulator's (:mod:`slipwalk.bench_contact_force`).
 
 A suite, a snapshot or a backend that fails is reported as ``{"error": "..."}`` in its place;
 :func:`run_bench` never raises for a failing part.
@@ -80,7 +84,7 @@ FloatArray = npt.NDArray[np.float64]
 BUDGET_US = 1000.0
 #: Our QP should be no slower than this many times placo's DynamicsSolver.
 PLACO_RATIO_TARGET = 1.5
-SUITES = ("estimator", "controller", "qp", "placo", "contact_force")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop")
 WALK_SECONDS = 4.0  # s of the default walk (3 steps of the straight gait)
 QUICK_WALK_SECONDS = 2.0  # s: the first step and the double support after it
 QUICK_WPG_STEPS = 4  # steps of the placo WalkPatternGenerator comparison in --quick
@@ -763,6 +767,16 @@ def run_bench(
             )
         except Exception as exc:
             results["estimator"] = _error(exc)
+    if "loop" in suites:
+        from slipwalk.bench_loop import LOOP_SECONDS, bench_loop
+
+        with tempfile.TemporaryDirectory(prefix="slipwalk-bench-") as tmp:
+            try:
+                results["loop"] = bench_loop(
+                    settings, Path(tmp), seconds=QUICK_WALK_SECONDS if quick else LOOP_SECONDS
+                )
+            except Exception as exc:
+                results["loop"] = _error(exc)
     if "contact_force" in suites:
         from slipwalk.bench_contact_force import CONTACT_FORCE_SECONDS, bench_contact_force
 

@@ -218,6 +218,9 @@ class ClosedLoop:
         }
         self.control_us = 0.0
         self.physics_us = 0.0
+        #: Wall time (us) of the last tick's estimators: the inputs and the base state, and
+        #: the slip predictors (with the oracle's truth in oracle mode), for profiling.
+        self.base_us = self.predictor_us = 0.0
         self.output: WalkerOutput | None = None
 
     def _inputs(self, reading: SensorReading) -> ControlInputs:
@@ -322,7 +325,9 @@ class ClosedLoop:
         t0 = time.perf_counter()
         self.inputs = self._inputs(self.reading)
         base = self._base()
+        t_base = time.perf_counter()
         self._predict()
+        t_predict = time.perf_counter()
         out = self.walker.step(self.inputs, base, estimates=self.estimates)
         self.stance = out.stance
         t1 = time.perf_counter()
@@ -330,6 +335,8 @@ class ClosedLoop:
         t2 = time.perf_counter()
         self.control_us = (t1 - t0) * 1e6
         self.physics_us = (t2 - t1) * 1e6
+        self.base_us = (t_base - t0) * 1e6
+        self.predictor_us = (t_predict - t_base) * 1e6
         self.output = out
         return self.reading, self.truth, out
 

@@ -34,7 +34,7 @@ from slipwalk.settings import Settings
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["log_columns", "run_walk", "slip_reaction_latencies", "walk_metrics"]
+__all__ = ["TickLogger", "log_columns", "run_walk", "slip_reaction_latencies", "walk_metrics"]
 
 logger = logging.getLogger(__name__)
 
@@ -146,8 +146,8 @@ def _patch_index(patches: tuple[Any, ...], x: float, y: float) -> int:
     return -1
 
 
-class _Logger:
-    """Fills one log row per tick from the loop's state.
+class TickLogger:
+    """Fills one row of the walk log (:func:`log_columns`) per tick from the loop's state.
 
     It runs inside the tick, so it looks every column up once (``self.foot_columns``: each
     foot's arrays by their unprefixed name) and reuses the cone rows of recent mu values.
@@ -353,7 +353,7 @@ def run_walk(
     ticks = 0
     columns = log_columns(n_axes, loop.description.n_joints)
     with RunLogWriter(out / "log", columns, settings.run.flush_every) as writer:
-        rows = _Logger(loop, writer)
+        rows = TickLogger(loop, writer)
         try:
             for _ in range(n_ticks):
                 t = loop.reading.time

@@ -188,3 +188,21 @@ def test_quick_contact_force_suite_reports_the_errors(tmp_path: Path) -> None:
     # On the true state the method is the model's own: a small share of the weight.
     assert max(c["net_force_error_true_state"]["median_xyz_n"]) < 0.02 * c["weight_n"]
     assert c["update_us_median_from_controller_terms"] > 0.0
+
+
+def test_quick_loop_suite_splits_the_whole_step_into_its_stages(tmp_path: Path) -> None:
+    """The stages are disjoint (none negative) and cover the whole step, whose ratio to the
+    physics step is the inverse of the physics share; the log is written as in a walk."""
+    out = tmp_path / "bench"
+    args = ["bench", "--config", str(SCENARIO), "--only", "loop", "--quick", "--out", str(out)]
+    assert main(args) == 0
+    c = json.loads((out / "bench.json").read_text())["loop"]
+    assert "error" not in c, c
+    assert c["ticks"] == 2000
+    share = c["stage_share"]
+    assert min(share.values()) >= 0.0, share
+    assert sum(share.values()) == pytest.approx(1.0, abs=1e-9)
+    assert c["ratio_whole_to_physics_total"] == pytest.approx(1.0 / share["physics"])
+    assert share["log"] > 0.0 and share["qp_solve"] > 0.0 and share["sensor_read"] > 0.0
+    w = c["whole_step_us"]
+    assert c["physics_step_us"]["median"] < w["median"] <= w["p99"] <= w["max"]

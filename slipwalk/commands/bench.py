@@ -23,7 +23,7 @@ __all__ = ["add_parser", "format_report", "run"]
 
 # The same names as slipwalk.benchmarks.SUITES (not imported here: that module loads the
 # simulator and the solvers, which the parser must not).
-SUITES = ("estimator", "controller", "qp", "placo", "contact_force")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop")
 SNAPSHOTS = (("single_support", "SS"), ("double_support", "DS"))
 
 
@@ -37,8 +37,9 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
             "real-time factor), our whole-body QP through every installed qpsolvers backend, "
             "compare with placo's DynamicsSolver and WalkPatternGenerator, and check the "
             "paper's contact forces from the dynamic model (section 4.3) against the "
-            f"simulator's. Without --config, walks {DEFAULT_SCENARIO}. About 30 s on 2 cores; "
-            "--quick about 10 s."
+            "simulator's, and time every stage of a logged walk against the physics step "
+            f"(loop). Without --config, walks {DEFAULT_SCENARIO}. About a minute on 2 cores; "
+            "--quick about 20 s."
         ),
     )
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
@@ -103,6 +104,31 @@ def _controller(c: dict[str, Any]) -> list[str]:
         f"({c['walk_s']:g} s simulated in {_num(c['wall_s'], '{:.2f}')} s); "
         f"{_num(100 * c['share_of_1khz_budget'], '{:.0f}')} % of the 1 kHz budget"
     )
+    return lines
+
+
+def _loop(c: dict[str, Any]) -> list[str]:
+    w, ph, ct = c["whole_step_us"], c["physics_step_us"], c["control_tick_us"]
+    lines = [
+        f"loop: {c['walk_s']:g} s walk with its log, {c['ticks']} ticks{'':7} median       p99"
+        "       max",
+        f"  whole step (us){'':25} {_num(w['median'], '{:8.0f}')}  {_num(w['p99'], '{:8.0f}')}"
+        f"  {_num(w['max'], '{:8.0f}')}",
+        f"  stepSimulation (us){'':21} {_num(ph['median'], '{:8.0f}')}  "
+        f"{_num(ph['p99'], '{:8.0f}')}  {_num(ph['max'], '{:8.0f}')}",
+        f"  control tick (us){'':23} {_num(ct['median'], '{:8.0f}')}  "
+        f"{_num(ct['p99'], '{:8.0f}')}  {_num(ct['max'], '{:8.0f}')}",
+        f"  whole step / stepSimulation: {_num(c['ratio_whole_to_physics_total'], '{:.1f}')} "
+        f"(totals), {_num(c['ratio_whole_to_physics_median'], '{:.1f}')} (medians); control "
+        f"p99 / median {_num(c['control_p99_over_median'], '{:.2f}')}; "
+        f"{c['control_ticks_over_5ms']} control ticks over 5 ms; real-time factor "
+        f"{_num(c['real_time_factor'], '{:.2f}')}",
+        "  share of the whole step: "
+        + ", ".join(
+            f"{name} {_num(100 * share, '{:.0f}')} %"
+            for name, share in sorted(c["stage_share"].items(), key=lambda kv: -kv[1])
+        ),
+    ]
     return lines
 
 
@@ -262,6 +288,7 @@ def format_report(results: dict[str, Any]) -> str:
         ("qp", _qp),
         ("placo", _placo),
         ("contact_force", _contact_force),
+        ("loop", _loop),
     ):
         if suite not in results:
             continue
