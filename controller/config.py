@@ -74,11 +74,19 @@ class QpConfig:
 class ControllerConfig:
     """Whole-body inverse-dynamics QP and its tasks."""
 
-    base_state: Literal["estimated", "ground_truth"] = setting(
+    base_state: Literal["estimated", "com_filter", "ground_truth"] = setting(
         "estimated",
         unit="-",
-        doc='base pose and twist: "estimated" from IMU, encoders and stance kinematics, or '
-        '"ground_truth" from the simulator (a development option)',
+        doc='base pose and twist: "estimated", the IMU attitude and leg odometry; '
+        '"com_filter", x and y from the paper\'s CoM adaptive Kalman filter (section 4.3.2, '
+        'Eqs. 39-40) on that attitude and odometry; or "ground_truth" from the simulator (a '
+        "development option)",
+    )
+    slip_aware_odometry: bool = setting(
+        False,
+        unit="-",
+        doc="a stance foot whose slip detector fires stops anchoring the odometry and is "
+        "anchored again where it comes to rest",
     )
     cone_facets: int = setting(
         8,

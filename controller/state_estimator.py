@@ -17,14 +17,21 @@ Per tick, :meth:`BaseStateEstimator.update`:
    (``velocity_time_constant``).
 
 A sliding stance foot breaks the odometry's assumption: the estimate then drifts by the
-slip, as a real robot's would. Invalid readings (dropouts, NaN) are replaced by the last
-valid value of the same element.
+slip, as a real robot's would, unless the caller names the stance feet that are slipping
+(``slipping``, from the slip predictor): those stop anchoring the odometry, and a foot is
+anchored anew where the estimate puts it once it is no longer named (the foot has come to
+rest). Invalid readings (dropouts, NaN) are replaced by the last valid value of the same
+element.
+
+With ``track_com``, the same kinematics also give the CoM relative to the base
+(:attr:`BaseStateEstimator.com_from_base_in_world` and its velocity), which the paper's CoM
+filter needs for Eqs. 23 and 39-40 (:mod:`controller.com_base_estimator`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -75,6 +82,13 @@ class BaseStateEstimator:
         initial_yaw: Its heading (rad).
         dt: Tick period (s).
         velocity_time_constant: Low-pass time constant of the linear velocity (s).
+        track_com: Also compute the CoM relative to the base every tick.
+
+    Attributes:
+        com_from_base_in_world: With ``track_com``, the CoM minus the base origin, world
+            axes (m), at this tick's joints and attitude (the paper's ``-c_offset``).
+        com_from_base_velocity_in_world: Its time derivative (m/s): the base's rotation and
+            the joints' motion, the base's translation excluded.
     """
 
     def __init__(
@@ -87,6 +101,7 @@ class BaseStateEstimator:
         initial_yaw: float = 0.0,
         dt: float = 0.001,
         velocity_time_constant: float = 0.01,
+        track_com: bool = False,
     ) -> None:
         self.model = model
         self.attitude = attitude
@@ -113,6 +128,34 @@ class BaseStateEstimator:
         self._gyro = HoldLastValid(3)
         self._accel = HoldLastValid(3)
         self._quat = np.zeros(4)
+        self.track_com = track_com
+        self.com_from_base_in_world = np.zeros(3)
+        self.com_from_base_velocity_in_world = np.zeros(3)
+        #: Stance feet that anchored the position at the last update (0: dead reckoning).
+        self.anchored_feet = 0
+        #: IMU position in the base frame (m), fixed.
+        self.imu_in_base = self._data.oMf[self._pm.getFrameId(imu_frame)].translation.copy()
+
+    def follow(self, position_in_world: FloatArray, velocity_in_world: FloatArray) -> None:
+        """Take the horizontal base position and velocity of another estimate (m, m/s):
+        while no foot anchors the odometry, the next anchor is placed where it says."""
+        self.position[:2] = position_in_world[:2]
+        self.velocity[:2] = velocity_in_world[:2]
+
+    @property
+    def imu_rotation_in_base(self) -> FloatArray:
+        """The IMU's fixed mounting, A_I^b (base <- IMU)."""
+        return self._rot_imu_in_base
+
+    @property
+    def last_accel(self) -> FloatArray:
+        """The accelerometer reading of the last update, IMU frame (m/s^2), NaN-free."""
+        return self._accel.value
+
+    @property
+    def anchors(self) -> dict[str, FloatArray]:
+        """Where the odometry holds each anchored stance sole (world, m; z = 0): read only."""
+        return self._anchors
 
     def update(
         self,
@@ -122,6 +165,7 @@ class BaseStateEstimator:
         joint_velocities: FloatArray,
         stance: Sequence[str],
         loads: npt.ArrayLike,
+        slipping: Collection[str] = (),
     ) -> BaseState:
         """Estimate the base state of this tick.
 
@@ -131,6 +175,7 @@ class BaseStateEstimator:
                 already free of NaN.
             stance: Feet in contact (as the controller decided at the previous tick).
             loads: Normal load of each foot's ankle sensor (N), for the weights.
+            slipping: Stance feet that must not anchor the odometry (they are sliding).
         """
         load = np.asarray(loads, dtype=np.float64)
         gyro = self._gyro(gyro_in_imu)
@@ -151,10 +196,14 @@ class BaseStateEstimator:
         v[self.model.joint_v_index] = joint_velocities
         pm, data = self._pm, self._data
         pin.forwardKinematics(pm, data, q, v)
+        if self.track_com:
+            pin.centerOfMass(pm, data, pin.KinematicLevel.VELOCITY, False)
+            np.matmul(rot, data.com[0], out=self.com_from_base_in_world)
+            np.matmul(rot, data.vcom[0], out=self.com_from_base_velocity_in_world)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         weights, positions, velocities = [], [], []
         for i, foot in enumerate(FOOT_NAMES):
-            if foot not in stance:
+            if foot not in stance or foot in slipping:
                 self._anchors.pop(foot, None)
                 continue
             fid = self._foot_ids[i]
@@ -169,6 +218,7 @@ class BaseStateEstimator:
             weights.append(max(float(load[i]), 1.0))
             positions.append(self._anchors[foot] - p_rel)
             velocities.append(-v_rel)
+        self.anchored_feet = len(weights)
         if weights:
             w = np.asarray(weights) / sum(weights)
             if not self._initialized:

@@ -170,6 +170,7 @@ class AdaptiveKalmanFilter:
         "nu",
         "nx",
         "nz",
+        "predicted_count",
         "samples",
         "singular_count",
         "valid",
@@ -266,6 +267,7 @@ class AdaptiveKalmanFilter:
         self.valid = True
         self.invalid_count = 0
         self.singular_count = 0
+        self.predicted_count = 0
         self.samples = 0
         self.reset()
 
@@ -289,6 +291,7 @@ class AdaptiveKalmanFilter:
         self.valid = True
         self.invalid_count = 0
         self.singular_count = 0
+        self.predicted_count = 0
         self.samples = 0
 
     def set_state(self, x: npt.ArrayLike, P: npt.ArrayLike | None = None) -> None:
@@ -418,6 +421,38 @@ class AdaptiveKalmanFilter:
         ub[...] = u
         zb[...] = z
         return self._step()
+
+    def predict(self, u: npt.ArrayLike) -> FloatArray:
+        r"""A sample without a measurement: the time update alone (Eqs. 24-25).
+
+        :math:`\hat x_k = \hat x_k^-`, :math:`P_k = P_k^-` (symmetrized); the residual, R and
+        Q statistics are held (Eqs. 26-38 need a measurement). A non-finite ``u`` is skipped
+        as in :meth:`update`. Counted in ``predicted_count``.
+
+        Raises:
+            ValueError: ``u`` of the wrong shape.
+        """
+        self.samples += 1
+        ub = self._u
+        if np.shape(u) != ub.shape:
+            raise ValueError(f"u must have shape {ub.shape}, got {np.shape(u)}")
+        ub[...] = u
+        if not all(map(_isfinite, ub.tolist())):
+            self.valid = False
+            self.invalid_count += 1
+            return self._x_out
+        self.valid = True
+        self.predicted_count += 1
+        x, xp, t_nx, P = self._x, self._xp, self._t_nx, self._P
+        np.matmul(self._A, x, out=xp)
+        np.matmul(self._B, ub, out=t_nx)
+        np.add(xp, t_nx, out=x)
+        np.matmul(self._A, P, out=self._AP)
+        np.matmul(self._AP, self._AT, out=self._APAT)
+        np.add(self._APAT, self._Q, out=self._Pm)
+        np.add(self._Pm, self._Pm.T, out=P)
+        P *= 0.5
+        return self._x_out
 
     def _update_from_floats(self, uz: tuple[float, ...]) -> FloatArray:
         """:meth:`update` with ``u`` and ``z`` given as one tuple of nu + nz floats.

@@ -29,9 +29,18 @@ class ComEstimatorConfig:
     diagonal, their initial values given per kind of state.
     """
 
-    dt: float = setting(0.001, unit="s", doc="sampling period T of Eq. 20", gt=0.0, le=0.1)
+    dt: float = setting(
+        0.001,
+        unit="s",
+        doc="sampling period T of Eq. 20; in a walk, sim.dt_physics",
+        gt=0.0,
+        le=0.1,
+    )
     com_height: float = setting(
-        0.6, unit="m", doc="constant CoM height z_c of the LIPM (Eq. 15)", gt=0.0
+        0.78,
+        unit="m",
+        doc="constant CoM height z_c of the LIPM (Eq. 15); in a walk, gait.com_height",
+        gt=0.0,
     )
     gravity: float = setting(9.81, unit="m/s^2", doc="gravity acceleration g", gt=0.0)
     n_q: float = setting(
@@ -56,7 +65,16 @@ class ComEstimatorConfig:
         1e-3, unit="m^2/s^4", doc="initial Q, CoM acceleration entries", ge=0.0
     )
     r0_zmp: float = setting(
-        1e-4, unit="m^2", doc="initial R, ZMP measurement variance per axis", gt=0.0
+        1e-4,
+        unit="m^2",
+        doc="initial R, ZMP measurement variance per axis (the ZMP filter of log replays)",
+        gt=0.0,
+    )
+    r0_com: float = setting(
+        1e-6,
+        unit="m^2",
+        doc="initial R, kinematic CoM measurement variance per axis (the filter in a walk)",
+        gt=0.0,
     )
     p0_position: float = setting(
         1e-4, unit="m^2", doc="initial P, CoM position (after the first sample)", ge=0.0

@@ -1,8 +1,10 @@
 """One closed-loop walk: the simulator, the robot's estimators and the walker, tick by tick.
 
 :class:`ClosedLoop` owns a :class:`~sim.world.World` and everything that runs on the robot:
-the base state estimator (IMU attitude and leg odometry, or the simulator's truth with
-``controller.base_state = "ground_truth"``), one slip predictor per foot and the
+the base state estimators (IMU attitude and leg odometry, and the paper's CoM filter on them,
+:class:`~controller.com_base_estimator.ComBaseEstimator`; both run every tick and are
+logged, ``controller.base_state`` says which the controller gets, or the simulator's truth
+with ``"ground_truth"``), one slip predictor per foot and the
 :class:`~controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
 sensor readings, then one physics step, and returns both sides for logging. Ground truth
 never reaches the controller, except where the closed loop injects it on purpose: the
@@ -22,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as pb
 
+from controller.com_base_estimator import ComBaseEstimator
 from controller.footsteps import Footstep, Side
 from controller.reactions import FootEstimate, SlipReactions
 from controller.robot_model import FOOT_NAMES, RobotModel
@@ -138,7 +141,8 @@ class ClosedLoop:
         self._wrench = HoldLastValid((2, 6))
         self.inputs = self._inputs(self.reading)
         x0, y0 = s.sim.initial_base_xy
-        self.ground_truth_base = s.controller.base_state == "ground_truth"
+        self.base_state = s.controller.base_state
+        self.slip_aware_odometry = s.controller.slip_aware_odometry
         self.estimator = BaseStateEstimator(
             self.model,
             AttitudeEstimator.from_config(s.attitude),
@@ -146,8 +150,13 @@ class ClosedLoop:
             initial_base_position_in_world=(x0, y0, 0.0),
             initial_yaw=s.sim.initial_yaw,
             dt=s.sim.dt_physics,
+            track_com=True,
+        )
+        self.com_estimator = ComBaseEstimator(
+            self.estimator, s.com_estimator, gravity=s.sim.gravity
         )
         self.stance: tuple[str, ...] = FOOT_NAMES
+        self.predictors: list[FootSlipPredictor] = []
         base = self._base()
         q, v = self.model.pack_state(
             base.position_in_world,
@@ -232,23 +241,41 @@ class ClosedLoop:
         )
 
     def _base(self) -> BaseState:
+        """Both estimators on this tick's sensors; the base state ``controller.base_state``
+        names. With ``controller.slip_aware_odometry``, the stance feet whose slip detector
+        fired at the previous tick do not anchor the odometry."""
         r, truth = self.reading, self.truth
-        estimate = self.estimator.update(
+        slipping = (
+            tuple(
+                foot
+                for foot, p in zip(FOOT_NAMES, self.predictors, strict=False)
+                if p.slip_detected
+            )
+            if self.slip_aware_odometry
+            else ()
+        )
+        com_filter, odometry = self.com_estimator.update(
             r.imu_angular_velocity_in_imu,
             r.imu_specific_force_in_imu,
             self.inputs.joint_positions,
             self.inputs.joint_velocities,
             self.stance,
             self.inputs.ankle_wrench_in_foot[:, 2],
+            slipping,
         )
-        if self.ground_truth_base:
-            return BaseState(
+        if self.base_state == "ground_truth":
+            base = BaseState(
                 truth.base_position_in_world,
                 truth.base_orientation_in_world,
                 truth.base_linear_velocity_in_world,
                 truth.base_angular_velocity_in_world,
             )
-        return estimate
+        elif self.base_state == "com_filter":
+            base = com_filter
+        else:
+            base = odometry
+        self.base = base
+        return base
 
     def _predict(self) -> None:
         """The paper's slip predictor on each foot's ankle F/T and accelerometer, and with

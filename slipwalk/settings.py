@@ -61,6 +61,24 @@ class Settings:
     )
 
     def _check(self) -> None:
+        # One gravity, one sample period, one CoM height: sections that repeat them must agree
+        # (the simulator's and the gait's are the reference).
+        for key, value, reference, name in (
+            ("gait.gravity", self.gait.gravity, self.sim.gravity, "sim.gravity"),
+            ("attitude.gravity", self.attitude.gravity, self.sim.gravity, "sim.gravity"),
+            ("com_estimator.gravity", self.com_estimator.gravity, self.sim.gravity, "sim.gravity"),
+            ("gait.dt_control", self.gait.dt_control, self.sim.dt_physics, "sim.dt_physics"),
+            ("attitude.dt", self.attitude.dt, self.sim.dt_physics, "sim.dt_physics"),
+            ("com_estimator.dt", self.com_estimator.dt, self.sim.dt_physics, "sim.dt_physics"),
+            (
+                "com_estimator.com_height",
+                self.com_estimator.com_height,
+                self.gait.com_height,
+                "gait.com_height",
+            ),
+        ):
+            if abs(value - reference) > 1e-12 * max(1.0, abs(reference)):
+                raise FieldError(key, value, f"{reference:g}, the value of {name}")
         if self.reactions.mode == "slip_aware" and self.estimator.domain != "coefficient":
             raise FieldError(
                 "estimator.domain",

@@ -71,8 +71,18 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
             "rad",
             "ground truth: joint positions, in the order of the robot's joint_names (for replays)",
         ),
-        c("est_base_position", (3,), "f8", "m", "estimated root frame origin, world"),
-        c("est_base_velocity", (3,), "f8", "m/s", "estimated root frame velocity, world"),
+        c("est_base_position", (3,), "f8", "m", "the controller's root frame origin, world"),
+        c("est_base_velocity", (3,), "f8", "m/s", "the controller's root frame velocity, world"),
+        c("odometry_base_velocity", (3,), "f8", "m/s", "leg odometry: root frame velocity, world"),
+        c("com_filter_position", (2,), "f8", "m", "CoM filter (Eqs. 20-38): CoM x, y, world"),
+        c("com_filter_velocity", (2,), "f8", "m/s", "CoM filter: CoM velocity x, y, world"),
+        c(
+            "com_filter_base_velocity",
+            (3,),
+            "f8",
+            "m/s",
+            "CoM filter: root frame velocity by Eq. 40 (z from the odometry), world",
+        ),
         c("est_com_position", (3,), "f8", "m", "estimated CoM (model at the estimated state)"),
         c("com_reference", (3,), "f8", "m", "CoM reference of the preview controller"),
         c("zmp_reference", (2,), "f8", "m", "ZMP reference from the footsteps"),
@@ -196,9 +206,13 @@ class TickLogger:
         b["com_position"][k] = truth.com_position_in_world
         b["com_velocity"][k] = truth.com_velocity_in_world
         b["joint_positions"][k] = truth.joint_positions
-        est = loop.estimator
-        b["est_base_position"][k] = est.position
-        b["est_base_velocity"][k] = est.velocity
+        base, com_filter = loop.base, loop.com_estimator
+        b["est_base_position"][k] = base.position_in_world
+        b["est_base_velocity"][k] = base.linear_velocity_in_world
+        b["odometry_base_velocity"][k] = loop.estimator.velocity
+        b["com_filter_position"][k] = com_filter.com_position
+        b["com_filter_velocity"][k] = com_filter.com_velocity
+        b["com_filter_base_velocity"][k] = com_filter.base_velocity_in_world
         b["est_com_position"][k] = loop.model.com
         b["com_reference"][k] = out.pattern.com_position_in_world
         b["zmp_reference"][k] = out.pattern.zmp_ref_in_world
@@ -496,5 +510,36 @@ def walk_metrics(
         if zmp_err_single.size
         else None,
         "zmp_error_m_max_single": float(np.max(zmp_err_single)) if zmp_err_single.size else None,
+        **base_velocity_errors(log, settings.metrics.slip_speed),
     }
     return metrics
+
+
+def base_velocity_errors(
+    log: Mapping[str, npt.NDArray[Any]], slip_speed: float
+) -> dict[str, float | None]:
+    """Horizontal base velocity error against the truth (m/s), RMS over the run and over the
+    ticks at which a stance foot slides faster than ``slip_speed`` (truth), and the maximum
+    over those: for the controller's base state (``base_velocity_*``), the odometry's and
+    the CoM filter's (once started), which every walk logs side by side."""
+    true_v = log["base_velocity"][:, :2].astype(np.float64)
+    sliding = np.zeros(len(true_v), dtype=bool)
+    for f in FOOT_NAMES:
+        sliding |= log[f"{f}.stance"] & (log[f"{f}.sliding_speed"] > slip_speed)
+    out: dict[str, float | None] = {}
+    for key, column in (
+        ("base_velocity", "est_base_velocity"),
+        ("odometry_velocity", "odometry_base_velocity"),
+        ("com_filter_velocity", "com_filter_base_velocity"),
+    ):
+        if column not in log:
+            continue
+        err = np.linalg.norm(log[column][:, :2] - true_v, axis=1)
+        ok = np.isfinite(err)
+        during = ok & sliding
+        out[f"{key}_error_rms_mps"] = float(np.sqrt(np.mean(err[ok] ** 2))) if ok.any() else None
+        out[f"{key}_error_rms_mps_sliding"] = (
+            float(np.sqrt(np.mean(err[during] ** 2))) if during.any() else None
+        )
+        out[f"{key}_error_max_mps_sliding"] = float(np.max(err[during])) if during.any() else None
+    return out

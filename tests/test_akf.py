@@ -700,3 +700,26 @@ def test_com_config_loads_from_a_mapping_with_key_checks() -> None:
     assert ComStateEstimator.from_config(cfg).model.B[0, 0] == pytest.approx(0.002**3 / 6)
     with pytest.raises(ConfigError, match="n_r"):
         from_mapping(ComEstimatorConfig, {"n_rr": 10})
+
+
+def test_predict_is_the_time_update_alone() -> None:
+    """Eqs. 24-25 without a measurement: x = A x + B u, P = A P A^T + Q; the statistics held."""
+    rng = np.random.default_rng(5)
+    n, nu, nz = 4, 2, 2
+    A = np.eye(n) + 0.01 * rng.standard_normal((n, n))
+    B = rng.standard_normal((n, nu))
+    C = rng.standard_normal((nz, n))
+    L = rng.standard_normal((n, n))
+    P0 = L @ L.T + np.eye(n)
+    Q0 = np.diag(rng.uniform(0.1, 1.0, n))
+    kf = AdaptiveKalmanFilter(A, B, C, rng.standard_normal(n), P0, Q0, np.eye(nz), 50, 50)
+    x, P, Q, R = kf.x, kf.P, kf.Q, kf.R
+    u = rng.standard_normal(nu)
+    kf.predict(u)
+    np.testing.assert_allclose(kf.x, A @ x + B @ u, atol=1e-14)
+    np.testing.assert_allclose(kf.P, A @ P @ A.T + Q, atol=1e-12)
+    np.testing.assert_array_equal(kf.Q, Q)
+    np.testing.assert_array_equal(kf.R, R)
+    assert kf.predicted_count == 1 and kf.valid
+    kf.predict([np.nan, 0.0])  # skipped like a non-finite update
+    assert not kf.valid and kf.invalid_count == 1 and kf.predicted_count == 1

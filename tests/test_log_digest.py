@@ -27,13 +27,22 @@ TIMING = frozenset({"control_us", "physics_us", "qp_solve_us"})
 # Columns added since the digest was taken, all zero in the default walk (a new column
 # must not change the others; it is left out so the stored digest stays comparable).
 ADDED = frozenset({"left.probe_force", "right.probe_force"})
+# Columns added since, that are not zero: the CoM filter's, logged beside the odometry.
+ESTIMATES = frozenset(
+    {
+        "odometry_base_velocity",
+        "com_filter_position",
+        "com_filter_velocity",
+        "com_filter_base_velocity",
+    }
+)
 
 
 def log_digest(log: dict[str, npt.NDArray[np.generic]]) -> str:
     """SHA-256 over every column but the timing ones: name, dtype and bytes, sorted."""
     h = hashlib.sha256()
     for name in sorted(log):
-        if name in TIMING or name in ADDED:
+        if name in TIMING or name in ADDED or name in ESTIMATES:
             continue
         a = np.ascontiguousarray(log[name])
         h.update(name.encode())

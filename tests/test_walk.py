@@ -66,6 +66,26 @@ def test_short_walk_arrives_where_planned(short_walk) -> None:
     assert metrics["slip_events"] == 0
 
 
+def test_the_com_filter_follows_the_walk_as_closely_as_its_measurement(short_walk) -> None:
+    """The CoM filter (logged beside the odometry) against the truth, once it has started:
+    its CoM within the kinematic CoM's error plus the measurement's standard deviation
+    (sqrt(r0_com): it is measured by that CoM on a walk that does not slip), and its base
+    velocity of the same order as the odometry's (within a factor 2: a wrong frame or sign
+    would be off by the walking speed, ten times more)."""
+    _, log, settings, _ = short_walk
+    started = np.isfinite(log["com_filter_position"][:, 0])
+    assert started.mean() > 0.9
+    true_com = log["com_position"][started, :2]
+    rms = lambda e: float(np.sqrt(np.mean(np.sum(e**2, axis=1))))  # noqa: E731
+    filtered = rms(log["com_filter_position"][started] - true_com)
+    kinematic = rms(log["est_com_position"][started, :2] - true_com)
+    assert filtered <= kinematic + math.sqrt(settings.com_estimator.r0_com)
+    true_v = log["base_velocity"][started, :2]
+    filter_v = rms(log["com_filter_base_velocity"][started, :2] - true_v)
+    odometry_v = rms(log["odometry_base_velocity"][started, :2] - true_v)
+    assert filter_v < 2.0 * odometry_v
+
+
 def test_qp_forces_stay_in_their_cones(short_walk) -> None:
     """Every logged QP contact force satisfies the cone with the mu the QP was given."""
     metrics, log, _, _ = short_walk

@@ -1,0 +1,88 @@
+"""The base state estimators in the loop: the odometry's slip gate and the CoM filter
+(controller/state_estimator.py, controller/com_base_estimator.py), and the settings that
+they share with the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller.robot_model import RobotModel
+from controller.state_estimator import BaseStateEstimator
+from estimation.attitude import AttitudeEstimator
+from estimation.state_config import AttitudeConfig
+from sim.config import RobotConfig
+from sim.robot import describe_robot
+from slipwalk.config import load_config
+from slipwalk.errors import ConfigError
+from slipwalk.settings import Settings
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def standing(tmp_path_factory: pytest.TempPathFactory) -> tuple[RobotModel, np.ndarray]:
+    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
+    model = RobotModel(
+        str(d.urdf_path),
+        d.joint_names,
+        sole_length=d.sole_size[0],
+        sole_width=d.sole_size[1],
+        torque_limits=d.torque_limits,
+    )
+    return model, np.array(d.standing_joint_positions)
+
+
+def _odometry(model: RobotModel) -> BaseStateEstimator:
+    return BaseStateEstimator(
+        model,
+        AttitudeEstimator.from_config(AttitudeConfig()),
+        initial_base_position_in_world=(0.0, 0.0, 0.0),
+        track_com=True,
+    )
+
+
+def test_a_slipping_foot_stops_anchoring_and_is_anchored_again_where_it_rests(
+    standing: tuple[RobotModel, np.ndarray],
+) -> None:
+    """Standing still on both feet, the odometry holds both anchors. The left foot's joints
+    then swing it forward (0.06 rad of hip pitch) while it is named as slipping: it anchors
+    nothing, the right foot alone holds the base, and once the left is no longer named it is
+    anchored where the kinematics put it, ahead of its first anchor."""
+    model, q_stand = standing
+    odo = _odometry(model)
+    gyro, accel = np.zeros(3), np.array([0.0, 0.0, 9.81])
+    loads = np.array([500.0, 500.0])
+    both = ("left", "right")
+    zeros = np.zeros(model.n_joints)
+    for _ in range(5):
+        base = odo.update(gyro, accel, q_stand, zeros, both, loads)
+    assert odo.anchored_feet == 2
+    first_left = odo.anchors["left"].copy()
+    held = base.position_in_world.copy()
+    # Slide the left sole forward through its hip pitch (the right leg, and so the base, fixed).
+    names = list(model.joint_names)
+    q_slid = q_stand.copy()
+    hip = names.index("left_hip_pitch")
+    q_slid[hip] -= 0.06
+    base = odo.update(gyro, accel, q_slid, zeros, both, loads, slipping=("left",))
+    assert odo.anchored_feet == 1 and "left" not in odo.anchors
+    np.testing.assert_allclose(base.position_in_world, held, atol=1e-9)  # the right foot holds
+    odo.update(gyro, accel, q_slid, zeros, both, loads)
+    moved = odo.anchors["left"] - first_left
+    assert 0.02 < moved[0] < 0.1 and abs(moved[1]) < 0.01  # forward, where the joints put it
+    # Re-anchoring moves the base not at all in the floor plane (the new anchor sits on the
+    # floor, z = 0, although the swung sole rose a little: the height may shift by that).
+    np.testing.assert_allclose(odo.position[:2], held[:2], atol=1e-9)
+
+
+def test_two_gravities_are_rejected_with_the_key_and_the_reference() -> None:
+    scenario = ROOT / "configs" / "scenarios" / "default.toml"
+    with pytest.raises(ConfigError, match=r"attitude\.gravity.*sim\.gravity"):
+        load_config(Settings, scenario, ["attitude.gravity=9.8"])
+    with pytest.raises(ConfigError, match=r"com_estimator\.com_height.*gait\.com_height"):
+        load_config(Settings, scenario, ["com_estimator.com_height=0.6"])
+    with pytest.raises(ConfigError, match=r"com_estimator\.dt.*sim\.dt_physics"):
+        load_config(Settings, scenario, ["com_estimator.dt=0.002"])
