@@ -82,6 +82,12 @@ class ControllerConfig:
         'Eqs. 39-40) on that attitude and odometry; or "ground_truth" from the simulator (a '
         "development option)",
     )
+    log_com_filter: bool = setting(
+        False,
+        unit="-",
+        doc="run the CoM filter beside the odometry and log it (it always runs with base_state "
+        '= "com_filter"); it costs about as much as the odometry itself',
+    )
     slip_aware_odometry: bool = setting(
         False,
         unit="-",

@@ -1,10 +1,11 @@
 """One closed-loop walk: the simulator, the robot's estimators and the walker, tick by tick.
 
 :class:`ClosedLoop` owns a :class:`~sim.world.World` and everything that runs on the robot:
-the base state estimators (IMU attitude and leg odometry, and the paper's CoM filter on them,
-:class:`~controller.com_base_estimator.ComBaseEstimator`; both run every tick and are
-logged, ``controller.base_state`` says which the controller gets, or the simulator's truth
-with ``"ground_truth"``), one slip predictor per foot and the
+the base state estimators (IMU attitude and leg odometry, and with ``controller.base_state =
+"com_filter"`` or ``controller.log_com_filter`` the paper's CoM filter on them,
+:class:`~controller.com_base_estimator.ComBaseEstimator`, logged beside it;
+``controller.base_state`` says which the controller gets, or the simulator's truth with
+``"ground_truth"``), one slip predictor per foot and the
 :class:`~controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
 sensor readings, then one physics step, and returns both sides for logging. Ground truth
 never reaches the controller, except where the closed loop injects it on purpose: the
@@ -143,6 +144,7 @@ class ClosedLoop:
         x0, y0 = s.sim.initial_base_xy
         self.base_state = s.controller.base_state
         self.slip_aware_odometry = s.controller.slip_aware_odometry
+        self.com_filter_on = self.base_state == "com_filter" or s.controller.log_com_filter
         self.estimator = BaseStateEstimator(
             self.model,
             AttitudeEstimator.from_config(s.attitude),
@@ -150,10 +152,12 @@ class ClosedLoop:
             initial_base_position_in_world=(x0, y0, 0.0),
             initial_yaw=s.sim.initial_yaw,
             dt=s.sim.dt_physics,
-            track_com=True,
+            track_com=self.com_filter_on,
         )
-        self.com_estimator = ComBaseEstimator(
-            self.estimator, s.com_estimator, gravity=s.sim.gravity
+        self.com_estimator = (
+            ComBaseEstimator(self.estimator, s.com_estimator, gravity=s.sim.gravity)
+            if self.com_filter_on
+            else None
         )
         self.stance: tuple[str, ...] = FOOT_NAMES
         self.predictors: list[FootSlipPredictor] = []
@@ -254,7 +258,7 @@ class ClosedLoop:
             if self.slip_aware_odometry
             else ()
         )
-        com_filter, odometry = self.com_estimator.update(
+        sensors = (
             r.imu_angular_velocity_in_imu,
             r.imu_specific_force_in_imu,
             self.inputs.joint_positions,
@@ -263,6 +267,11 @@ class ClosedLoop:
             self.inputs.ankle_wrench_in_foot[:, 2],
             slipping,
         )
+        if self.com_estimator is not None:
+            com_filter, odometry = self.com_estimator.update(*sensors)
+        else:
+            odometry = self.estimator.update(*sensors)
+            com_filter = odometry
         if self.base_state == "ground_truth":
             base = BaseState(
                 truth.base_position_in_world,

@@ -74,7 +74,13 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
         c("est_base_position", (3,), "f8", "m", "the controller's root frame origin, world"),
         c("est_base_velocity", (3,), "f8", "m/s", "the controller's root frame velocity, world"),
         c("odometry_base_velocity", (3,), "f8", "m/s", "leg odometry: root frame velocity, world"),
-        c("com_filter_position", (2,), "f8", "m", "CoM filter (Eqs. 20-38): CoM x, y, world"),
+        c(
+            "com_filter_position",
+            (2,),
+            "f8",
+            "m",
+            "CoM filter (Eqs. 20-38): CoM x, y, world (NaN: not run, controller.log_com_filter)",
+        ),
         c("com_filter_velocity", (2,), "f8", "m/s", "CoM filter: CoM velocity x, y, world"),
         c(
             "com_filter_base_velocity",
@@ -210,9 +216,14 @@ class TickLogger:
         b["est_base_position"][k] = base.position_in_world
         b["est_base_velocity"][k] = base.linear_velocity_in_world
         b["odometry_base_velocity"][k] = loop.estimator.velocity
-        b["com_filter_position"][k] = com_filter.com_position
-        b["com_filter_velocity"][k] = com_filter.com_velocity
-        b["com_filter_base_velocity"][k] = com_filter.base_velocity_in_world
+        if com_filter is not None:
+            b["com_filter_position"][k] = com_filter.com_position
+            b["com_filter_velocity"][k] = com_filter.com_velocity
+            b["com_filter_base_velocity"][k] = com_filter.base_velocity_in_world
+        else:
+            b["com_filter_position"][k] = math.nan
+            b["com_filter_velocity"][k] = math.nan
+            b["com_filter_base_velocity"][k] = math.nan
         b["est_com_position"][k] = loop.model.com
         b["com_reference"][k] = out.pattern.com_position_in_world
         b["zmp_reference"][k] = out.pattern.zmp_ref_in_world

@@ -50,7 +50,13 @@ def _final_midpoint(settings: Settings, log: dict) -> np.ndarray:
 @pytest.fixture(scope="module")
 def short_walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict, Settings, Path]:
     out = tmp_path_factory.mktemp("walk")
-    metrics, log, settings = _walk(out, "stop.toml", "run.mass_perturbation=0.02", "run.seed=3")
+    metrics, log, settings = _walk(
+        out,
+        "stop.toml",
+        "run.mass_perturbation=0.02",
+        "run.seed=3",
+        "controller.log_com_filter=true",  # logged beside the odometry; the walk is the same
+    )
     return metrics, log, settings, out
 
 
