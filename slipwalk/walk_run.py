@@ -34,7 +34,14 @@ from slipwalk.settings import Settings
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["TickLogger", "log_columns", "run_walk", "slip_reaction_latencies", "walk_metrics"]
+__all__ = [
+    "TickLogger",
+    "base_velocity_errors",
+    "log_columns",
+    "run_walk",
+    "slip_reaction_latencies",
+    "walk_metrics",
+]
 
 logger = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ from slipwalk.closed_loop import ClosedLoop
 from slipwalk.config import load_config
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
-from slipwalk.walk_run import run_walk, slip_reaction_latencies
+from slipwalk.walk_run import base_velocity_errors, run_walk, slip_reaction_latencies
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 
@@ -302,3 +302,37 @@ def test_slip_reaction_latency_counts_from_onset_to_a_ratio_within_the_estimate(
     latencies, unreached = slip_reaction_latencies(log)
     np.testing.assert_allclose(latencies, [0.015], atol=1e-12)
     assert unreached == 1
+
+
+def test_base_velocity_errors_are_horizontal_and_split_by_the_slides() -> None:
+    """A scripted log: the odometry 0.1 m/s off in x while the left stance foot slides (ticks
+    10-19 of 40), exact elsewhere; the CoM filter 0.03 off in y throughout and not started
+    for the first 5 ticks (NaN); a vertical error counts for nothing."""
+    n = 40
+    true_v = np.zeros((n, 3))
+    true_v[:, 0] = 0.2
+    odometry = true_v.copy()
+    odometry[10:20, 0] += 0.1
+    odometry[:, 2] += 0.5  # vertical: not counted
+    com_filter = true_v.copy()
+    com_filter[:, 1] += 0.03
+    com_filter[:5] = np.nan
+    sliding = np.zeros(n, dtype=np.float32)
+    sliding[10:20] = 0.05
+    log = {
+        "base_velocity": true_v,
+        "est_base_velocity": odometry,
+        "odometry_base_velocity": odometry,
+        "com_filter_base_velocity": com_filter,
+        "left.stance": np.ones(n, dtype=bool),
+        "right.stance": np.zeros(n, dtype=bool),
+        "left.sliding_speed": sliding,
+        "right.sliding_speed": np.zeros(n, dtype=np.float32),
+    }
+    e = base_velocity_errors(log, slip_speed=0.02)
+    assert e["odometry_velocity_error_rms_mps"] == pytest.approx(0.1 * math.sqrt(10 / 40))
+    assert e["odometry_velocity_error_rms_mps_sliding"] == pytest.approx(0.1)
+    assert e["odometry_velocity_error_max_mps_sliding"] == pytest.approx(0.1)
+    assert e["base_velocity_error_rms_mps"] == e["odometry_velocity_error_rms_mps"]
+    assert e["com_filter_velocity_error_rms_mps"] == pytest.approx(0.03)
+    assert e["com_filter_velocity_error_max_mps_sliding"] == pytest.approx(0.03)
