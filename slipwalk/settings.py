@@ -70,15 +70,20 @@ class Settings:
             ("gait.dt_control", self.gait.dt_control, self.sim.dt_physics, "sim.dt_physics"),
             ("attitude.dt", self.attitude.dt, self.sim.dt_physics, "sim.dt_physics"),
             ("com_estimator.dt", self.com_estimator.dt, self.sim.dt_physics, "sim.dt_physics"),
-            (
-                "com_estimator.com_height",
-                self.com_estimator.com_height,
-                self.gait.com_height,
-                "gait.com_height",
-            ),
         ):
             if abs(value - reference) > 1e-12 * max(1.0, abs(reference)):
                 raise FieldError(key, value, f"{reference:g}, the value of {name}")
+        # The CoM filter's LIPM height is the gait's when it runs in the walk (a run folder
+        # written before it existed, or for a log replay, may hold another).
+        c = self.controller
+        com_filter = c.base_state == "com_filter" or c.log_com_filter
+        height, gait_height = self.com_estimator.com_height, self.gait.com_height
+        if com_filter and abs(height - gait_height) > 1e-12 * max(1.0, gait_height):
+            raise FieldError(
+                "com_estimator.com_height",
+                height,
+                f"{gait_height:g}, the value of gait.com_height (the CoM filter runs in the walk)",
+            )
         if self.reactions.mode == "slip_aware" and self.estimator.domain != "coefficient":
             raise FieldError(
                 "estimator.domain",

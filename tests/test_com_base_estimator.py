@@ -83,6 +83,10 @@ def test_two_gravities_are_rejected_with_the_key_and_the_reference() -> None:
     with pytest.raises(ConfigError, match=r"attitude\.gravity.*sim\.gravity"):
         load_config(Settings, scenario, ["attitude.gravity=9.8"])
     with pytest.raises(ConfigError, match=r"com_estimator\.com_height.*gait\.com_height"):
-        load_config(Settings, scenario, ["com_estimator.com_height=0.6"])
+        load_config(
+            Settings, scenario, ["com_estimator.com_height=0.6", "controller.log_com_filter=true"]
+        )
+    # Without the filter in the walk the height is not read (older run folders hold 0.6).
+    load_config(Settings, scenario, ["com_estimator.com_height=0.6"])
     with pytest.raises(ConfigError, match=r"com_estimator\.dt.*sim\.dt_physics"):
         load_config(Settings, scenario, ["com_estimator.dt=0.002"])
