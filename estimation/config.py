@@ -131,6 +131,14 @@ class EstimatorConfig:
         "declared (rejects the jolt of the other foot's touch-down; 0: the paper, one sample)",
         ge=0.0,
     )
+    flag_hold: float = setting(
+        0.0,
+        unit="s",
+        doc="extension: the foot's state stays at least tends_to_slip this long after the last "
+        "flagged sample of a stance (merges the flicker of a force at the band's edge into "
+        "one flag; the axes' states are not held; 0: the paper, per sample)",
+        ge=0.0,
+    )
     slip_statistic: Literal["min", "median", "quantile"] = setting(
         "min",
         unit="-",

@@ -14,7 +14,9 @@ Per sample k, :meth:`FootSlipPredictor.update`:
    sole's measured friction force :math:`F_f` (Eq. 3); with the extension ``detection_time``
    it must fire that long without a break;
 4. classifies the axis by Eq. 51 against :math:`\hat F_c(k-1), F_{suf}(k-1)`; a detected
-   slip is ``slipping``; the foot's state is the worst of its axes;
+   slip is ``slipping``; the foot's state is the worst of its axes (with the extension
+   ``flag_hold``, at least ``tends_to_slip`` for that long after the stance's last flagged
+   sample);
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
    (Eqs. 53-57); with the extension ``slip_statistic = "median"`` (or ``"quantile"``) Step 5
    runs once per detected slip, when it ends, with the median (or ``slip_quantile``) friction
@@ -46,6 +48,7 @@ __all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch", "sole_torsion"
 _isfinite = math.isfinite
 _sqrt = math.sqrt
 _NO_SLIP = int(SlipState.NO_SLIP)
+_TENDS = int(SlipState.TENDS_TO_SLIP)
 _MAX_SLIP_SAMPLES = 500  # slip_statistic "median", "quantile": a longer slip goes in pieces
 
 
@@ -112,6 +115,7 @@ class FootSlipPredictor:
         "_det_samples",
         "_detector_accel",
         "_fz_min",
+        "_hold_samples",
         "_m_f",
         "_norm",
         "_per_slip",
@@ -120,6 +124,7 @@ class FootSlipPredictor:
         "_recovery_delay_samples",
         "_rho",
         "_settle_samples",
+        "_since_flag",
         "_since_slip",
         "_slip_buffers",
         "_stance_peaks",
@@ -158,6 +163,8 @@ class FootSlipPredictor:
         self._since_slip = self._recovery_delay_samples
         self._settle_samples = round(config.contact_settle_time / config.sample_period)
         self._det_samples = max(1, round(config.detection_time / config.sample_period))
+        self._hold_samples = round(config.flag_hold / config.sample_period)
+        self._since_flag = self._hold_samples + 1  # samples since the last flagged one
         self._contact_samples = 0
         self._det_counts = [0] * len(self.axis_names)
         self._rho = config.torsion_radius
@@ -258,6 +265,7 @@ class FootSlipPredictor:
             self.contact = False
             self.slip_detected = False
             self.state = _NO_SLIP
+            self._since_flag = self._hold_samples + 1
             states = self.axis_states
             for i in range(len(states)):
                 states[i] = _NO_SLIP
@@ -339,6 +347,12 @@ class FootSlipPredictor:
                 if a > self._stance_peaks[i]:
                     self._stance_peaks[i] = a
         self.slip_detected = any_detected
+        if worst != _NO_SLIP:
+            self._since_flag = 0
+        elif self._since_flag <= self._hold_samples:
+            self._since_flag += 1
+            if self._since_flag <= self._hold_samples:
+                worst = _TENDS  # flag_hold: within the hold after the last flag
         self.state = worst
         if self._recovery > 0.0:
             if any_detected:

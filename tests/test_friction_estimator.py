@@ -591,3 +591,36 @@ def test_torsion_radius_counts_the_friction_a_turning_sole_spends() -> None:
     assert estimates[rho] == pytest.approx(mu, rel=1e-9)
     with pytest.raises(FieldError, match="torsion_radius"):
         EstimatorConfig(axes="xy", torsion_radius=0.1)
+
+
+def test_flag_hold_extends_each_flag_and_never_outlives_the_contact() -> None:
+    """With ``flag_hold`` = H samples the foot's state is the per-sample one where that is
+    flagged, tends_to_slip for the H samples after the last flagged one of a stance, and
+    no_slip otherwise (the obvious rule, applied to the run without the hold); the axes and
+    the estimates are those of the run without it."""
+    dt = 0.001
+    hold = 7
+    base = replace(EstimatorConfig(axes="norm", domain="coefficient"), sample_period=dt)
+    held_cfg = replace(base, flag_hold=hold * dt)
+    sig = random_signals(11, n=3000)
+    raw, held = FootSlipPredictor(base), FootSlipPredictor(held_cfg)
+    last = -(10**9)
+    flicker = 0
+    for k in range(3000):
+        args = (sig["fx"][k], sig["fy"][k], sig["fz"][k], sig["ax"][k], sig["ay"][k])
+        s_raw, s_held = raw.update(*args), held.update(*args)
+        assert held.axis_states == raw.axis_states
+        assert held.axes[0].f_c == raw.axes[0].f_c
+        if not raw.contact:
+            last = -(10**9)
+            assert s_held == s_raw == SlipState.NO_SLIP
+            continue
+        if s_raw != SlipState.NO_SLIP:
+            last = k
+            assert s_held == s_raw
+        elif k - last <= hold:
+            assert s_held == SlipState.TENDS_TO_SLIP
+            flicker += 1
+        else:
+            assert s_held == SlipState.NO_SLIP
+    assert flicker > 0  # the signals do flicker, so the rule was exercised
