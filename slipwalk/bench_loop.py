@@ -35,14 +35,12 @@ import numpy as np
 
 from slipwalk.settings import Settings
 
-__all__ = ["LONG_TICK_US", "LOOP_SECONDS", "STAGES", "bench_loop"]
+__all__ = ["CONTROL_STAGES", "LONG_TICK_US", "LOOP_SECONDS", "STAGES", "bench_loop"]
 
 LOOP_SECONDS = 6.0  # s of the walk (five steps of the default gait, start-up included)
 LONG_TICK_US = 5000.0  # us: a control tick longer than this is counted
-STAGES = (
-    "physics",
-    "sensor_read",
-    "world_other",
+#: The timed stages of the control tick (the rest of it is ``walker_other``).
+CONTROL_STAGES = (
     "base_estimator",
     "predictor",
     "model",
@@ -50,6 +48,12 @@ STAGES = (
     "reactions",
     "qp_assemble",
     "qp_solve",
+)
+STAGES = (
+    "physics",
+    "sensor_read",
+    "world_other",
+    *CONTROL_STAGES,
     "walker_other",
     "log",
     "loop_other",
@@ -108,18 +112,7 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
                 us["reactions"][k] = walker.reactions_us
                 us["qp_assemble"][k] = out.qp.assemble_us
                 us["qp_solve"][k] = out.qp.solve_us
-                us["walker_other"][k] = loop.control_us - sum(
-                    us[s][k]
-                    for s in (
-                        "base_estimator",
-                        "predictor",
-                        "model",
-                        "pattern",
-                        "reactions",
-                        "qp_assemble",
-                        "qp_solve",
-                    )
-                )
+                us["walker_other"][k] = loop.control_us - sum(us[s][k] for s in CONTROL_STAGES)
                 us["log"][k] = (t2 - t1) * 1e6
                 us["loop_other"][k] = (t1 - t0) * 1e6 - loop.control_us - loop.physics_us
     finally:
