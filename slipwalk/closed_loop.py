@@ -245,9 +245,10 @@ class ClosedLoop:
         )
 
     def _base(self) -> BaseState:
-        """Both estimators on this tick's sensors; the base state ``controller.base_state``
-        names. With ``controller.slip_aware_odometry``, the stance feet whose slip detector
-        fired at the previous tick do not anchor the odometry."""
+        """The odometry, and the CoM filter when it runs, on this tick's sensors; returns the
+        base state ``controller.base_state`` names. With ``controller.slip_aware_odometry``,
+        the stance feet whose slip detector fired at the previous tick do not anchor the
+        odometry (no predictor has run yet at the first call: nothing is excluded)."""
         r, truth = self.reading, self.truth
         slipping = (
             tuple(
