@@ -443,16 +443,22 @@ class AdaptiveKalmanFilter:
             return self._x_out
         self.valid = True
         self.predicted_count += 1
-        x, xp, t_nx, P = self._x, self._xp, self._t_nx, self._P
-        np.matmul(self._A, x, out=xp)
-        np.matmul(self._B, ub, out=t_nx)
-        np.add(xp, t_nx, out=x)
-        np.matmul(self._A, P, out=self._AP)
-        np.matmul(self._AP, self._AT, out=self._APAT)
-        np.add(self._APAT, self._Q, out=self._Pm)
-        np.add(self._Pm, self._Pm.T, out=P)
-        P *= 0.5
+        self._time_update()
+        np.copyto(self._x, self._xp)
+        np.add(self._Pm, self._Pm.T, out=self._P)
+        self._P *= 0.5
         return self._x_out
+
+    def _time_update(self) -> None:
+        """Eqs. 24-25 for the input in ``_u``: ``_xp`` and ``_Pm``; A P_{k-1} A^T is kept in
+        ``_APAT`` for Eq. 35."""
+        matmul = np.matmul
+        matmul(self._A, self._x, out=self._xp)
+        matmul(self._B, self._u, out=self._t_nx)
+        self._xp += self._t_nx
+        matmul(self._A, self._P, out=self._AP)
+        matmul(self._AP, self._AT, out=self._APAT)
+        np.add(self._APAT, self._Q, out=self._Pm)
 
     def _update_from_floats(self, uz: tuple[float, ...]) -> FloatArray:
         """:meth:`update` with ``u`` and ``z`` given as one tuple of nu + nz floats.
@@ -478,14 +484,7 @@ class AdaptiveKalmanFilter:
         matmul = np.matmul
         x, xp, t_nx = self._x, self._xp, self._t_nx
         P, Pm = self._P, self._Pm
-        # Eq. 24: a priori state.
-        matmul(self._A, x, out=xp)
-        matmul(self._B, self._u, out=t_nx)
-        xp += t_nx
-        # Eq. 25: a priori covariance; A P_{k-1} A^T is kept for Eq. 35.
-        matmul(self._A, P, out=self._AP)
-        matmul(self._AP, self._AT, out=self._APAT)
-        np.add(self._APAT, self._Q, out=Pm)
+        self._time_update()  # Eqs. 24-25
         # Eq. 28: residual.
         e = self._e
         matmul(self._C, xp, out=e)
