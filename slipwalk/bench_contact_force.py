@@ -2,9 +2,11 @@
 dynamic model (section 4.3, Eqs. 10-13 through the filtered model of Eqs. 41-50) on a walk
 of the scenario, against the contact forces PyBullet applied.
 
-Two inputs are compared: the simulator's true state (the method's own error: model,
-discretization, the J-dagger share of single support) and the controller's estimated state
-(what a robot without ground truth gets). The true net force is passed through the same
+Three inputs are compared: the simulator's true state (the method's own error: model,
+discretization, the J-dagger share of single support), the controller's estimated state
+(what a robot without ground truth gets), and the estimated state with the base's linear
+acceleration from the trunk IMU (``estimator.model_base_acceleration = "imu"``, the paper's
+measured base acceleration). The true net force is passed through the same
 filter Z(s); the stance foot's force in single support is compared with the unfiltered
 truth, lag included. Times are per sample: from (q, v) with pinocchio's CRBA and RNEA, and
 from the terms the controller has already computed (the in-loop cost).
@@ -55,9 +57,14 @@ def bench_contact_force(
         dt = settings.gait.dt_control
         from_truth = ContactForceModel(model.model, dt, CONTACT_FORCE_CUTOFF)
         from_estimate = ContactForceModel(model.model, dt, CONTACT_FORCE_CUTOFF)
+        from_imu = ContactForceModel(
+            model.model, dt, CONTACT_FORCE_CUTOFF, measured_base_acceleration=True
+        )
         truth_filter = FirstOrderFilter(3, dt, CONTACT_FORCE_CUTOFF)
         weight = pin.computeTotalMass(model.model) * model.gravity
         net_truth, net_estimate, foot_truth, foot_estimate = [], [], [], []
+        net_imu: list[np.ndarray] = []
+        foot_imu: list[np.ndarray] = []
         tangential: list[float] = []
         us_full, us_terms = [], []
         truth = loop.truth
@@ -73,6 +80,9 @@ def bench_contact_force(
             t0 = time.perf_counter()
             f_estimated_state = from_estimate.update_from_terms(wm.q, wm.M[:3], wm.h[:3], wm.v)
             us_terms.append((time.perf_counter() - t0) * 1e6)
+            f_imu = from_imu.update_from_terms(
+                wm.q, wm.M[:3], wm.h[:3], wm.v, loop.base_acceleration_in_world
+            )
             f_true = truth_filter.update(
                 truth.feet[0].force_in_world + truth.feet[1].force_in_world
             )
@@ -80,10 +90,12 @@ def bench_contact_force(
             if k >= settle:
                 net_truth.append(np.abs(f_truth_state - f_true))
                 net_estimate.append(np.abs(f_estimated_state - f_true))
+                net_imu.append(np.abs(f_imu - f_true))
                 if len(stance) == 1:
                     true_foot = truth.feet[FOOT_NAMES.index(stance[0])].force_in_world
                     foot_truth.append(np.abs(f_truth_state - true_foot))
                     foot_estimate.append(np.abs(f_estimated_state - true_foot))
+                    foot_imu.append(np.abs(f_imu - true_foot))
                     tangential.append(float(np.hypot(true_foot[0], true_foot[1])))
             _, truth, _ = loop.tick()
             if truth.fallen:
@@ -98,6 +110,8 @@ def bench_contact_force(
         "net_force_error_estimated_state": _stats(net_estimate),
         "single_support_foot_error_true_state": _stats(foot_truth),
         "single_support_foot_error_estimated_state": _stats(foot_estimate),
+        "net_force_error_estimated_state_imu": _stats(net_imu),
+        "single_support_foot_error_estimated_state_imu": _stats(foot_imu),
         "single_support_true_tangential_force_median_n": (
             float(np.median(tangential)) if tangential else math.nan
         ),

@@ -33,6 +33,7 @@ from controller.state_estimator import BaseStateEstimator, HoldLastValid
 from controller.walker import BaseState, Walker, WalkerOutput
 from estimation.attitude import AttitudeEstimator
 from estimation.contact_force_model import ContactForceModel
+from estimation.lipm import com_acceleration_from_imu, imu_acceleration_from_specific_force
 from estimation.slip_predictor import FootSlipPredictor, sole_torsion
 from sim.readings import GroundTruth, SensorReading
 from sim.robot import RobotDescription
@@ -45,6 +46,7 @@ __all__ = ["ClosedLoop", "ControlInputs", "pack_true_state", "perturb_masses", "
 
 logger = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
+_ZERO3 = np.zeros(3)
 
 
 @dataclass
@@ -154,6 +156,13 @@ class ClosedLoop:
             dt=s.sim.dt_physics,
             track_com=self.com_filter_on,
         )
+        self._gravity = s.sim.gravity
+        self._dt = s.sim.dt_physics
+        self._omega_prev: FloatArray | None = None
+        #: The base origin's acceleration in the world from the trunk IMU (m/s^2): Eq. 23
+        #: with the lever arm from the base origin to the IMU, the angular acceleration the
+        #: difference of the odometry's angular velocity (zero at the first tick).
+        self.base_acceleration_in_world = np.zeros(3)
         self.com_estimator = (
             ComBaseEstimator(self.estimator, s.com_estimator, gravity=s.sim.gravity)
             if self.com_filter_on
@@ -200,7 +209,12 @@ class ClosedLoop:
         self._ankle_height = abs(d.ankle_in_foot[0][2])  # m, the F/T sensor above the sole
         # Section 4.3: F_t and F_N from the floating-base model instead of the ankle sensor.
         self._force_model = (
-            ContactForceModel(self.model.model, s.sim.dt_physics, s.estimator.model_force_cutoff)
+            ContactForceModel(
+                self.model.model,
+                s.sim.dt_physics,
+                s.estimator.model_force_cutoff,
+                measured_base_acceleration=s.estimator.model_base_acceleration == "imu",
+            )
             if s.estimator.force_source == "dynamic_model"
             else None
         )
@@ -285,7 +299,26 @@ class ClosedLoop:
         else:
             base = odometry
         self.base = base
+        self._base_acceleration(odometry)
         return base
+
+    def _base_acceleration(self, odometry: BaseState) -> None:
+        odo = self.estimator
+        omega = odometry.angular_velocity_in_world
+        omega_dot = _ZERO3 if self._omega_prev is None else (omega - self._omega_prev) / self._dt
+        self._omega_prev = np.array(omega, dtype=float)
+        acc_imu = imu_acceleration_from_specific_force(
+            odo.last_accel, odo.rotation @ odo.imu_rotation_in_base, self._gravity
+        )
+        com_acceleration_from_imu(
+            acc_imu,
+            omega,
+            omega_dot,
+            odo.rotation,
+            odo.imu_in_base,
+            _ZERO3,
+            out=self.base_acceleration_in_world,
+        )
 
     def _predict(self) -> None:
         """The paper's slip predictor on each foot's ankle F/T and accelerometer, and with
@@ -343,7 +376,9 @@ class ClosedLoop:
         if force_model is None:
             raise RuntimeError("estimator.force_source is not dynamic_model")
         m = self.model
-        net = force_model.update_from_terms(m.q, m.M[:3], m.h[:3], m.v)
+        net = force_model.update_from_terms(
+            m.q, m.M[:3], m.h[:3], m.v, self.base_acceleration_in_world
+        )
         sole_load = self.reading.sole_forces_in_foot[:, :, 2].sum(axis=1)
         if not np.isfinite(sole_load).all():  # a dropout: count the points that report
             sole_load = np.nan_to_num(self.reading.sole_forces_in_foot[:, :, 2]).sum(axis=1)

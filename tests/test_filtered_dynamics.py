@@ -116,6 +116,70 @@ def test_reset_forgets_the_history() -> None:
         np.testing.assert_allclose(a.update(xi, w, m), b.update(xi, w, m), rtol=1e-12)
 
 
+# -- the base acceleration, measured or by parts ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def free_flyer(tmp_path_factory: pytest.TempPathFactory) -> pin.Model:
+    from sim.config import RobotConfig
+    from sim.robot import describe_robot
+
+    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
+    return pin.buildModelFromUrdf(str(d.urdf_path), pin.JointModelFreeFlyer())
+
+
+def _accelerating_base(model: pin.Model, blind_velocity: bool) -> dict[str, np.ndarray]:
+    """The robot rigid (joints still), its base swung along x, p''_x = A sin(w t), no
+    rotation: the net contact force is m (p'' + g z) (Newton, the CoM moving with the base).
+    Both versions of the model are fed the exact acceleration; their velocity is the true
+    one, or, ``blind_velocity``, zero for the base (an odometry that sees no motion)."""
+    dt, amplitude, w = 0.001, 2.0, 2.0 * math.pi * 1.5
+    by_parts = ContactForceModel(model, dt, CUTOFF)
+    measured = ContactForceModel(model, dt, CUTOFF, measured_base_acceleration=True)
+    truth = FirstOrderFilter(3, dt, CUTOFF)
+    mass = pin.computeTotalMass(model)
+    q = pin.neutral(model)
+    out: dict[str, list[np.ndarray]] = {"truth": [], "by_parts": [], "measured": []}
+    for k in range(2000):
+        t = k * dt
+        q[0] = -amplitude / w**2 * math.sin(w * t)
+        v = np.zeros(model.nv)
+        if not blind_velocity:
+            v[0] = -amplitude / w * math.cos(w * t)
+        acc = np.array([amplitude * math.sin(w * t), 0.0, 0.0])
+        f_truth = truth.update(mass * (acc + np.array([0.0, 0.0, 9.81])))
+        f_parts = by_parts.update(q, v, acc)
+        f_meas = measured.update(q, v, acc)
+        if t >= 0.2:  # past the filter's start
+            out["truth"].append(f_truth.copy())
+            out["by_parts"].append(f_parts.copy())
+            out["measured"].append(f_meas.copy())
+    return {key: np.array(val) for key, val in out.items()}
+
+
+def test_measured_base_acceleration_gives_newton_on_a_swinging_base(free_flyer) -> None:
+    """With the true velocity both versions give m (p'' + g z) through Z(s), within 0.5 N of
+    a 228 N swing; the measured one does not need the base velocity to be right."""
+    r = _accelerating_base(free_flyer, blind_velocity=False)
+    for key in ("by_parts", "measured"):
+        assert np.abs(r[key] - r["truth"]).max() < 0.5, key
+
+
+def test_a_blind_odometry_fools_the_base_by_parts_not_the_accelerometer(free_flyer) -> None:
+    """Fed a base velocity of zero while the base swings (a stance foot sliding under a leg
+    odometry), the version by parts misses the swing's force, m A = 228 N (filtered: more
+    than 150 N of error); the measured version stays within 0.5 N."""
+    r = _accelerating_base(free_flyer, blind_velocity=True)
+    assert np.abs(r["by_parts"] - r["truth"])[:, 0].max() > 150.0
+    assert np.abs(r["measured"] - r["truth"]).max() < 0.5
+
+
+def test_measured_base_acceleration_is_required(free_flyer) -> None:
+    model = ContactForceModel(free_flyer, 0.001, CUTOFF, measured_base_acceleration=True)
+    with pytest.raises(ValueError, match="base_acceleration_in_world"):
+        model.update(pin.neutral(free_flyer), np.zeros(free_flyer.nv))
+
+
 # -- on the simulated robot ------------------------------------------------------------------
 
 

@@ -225,12 +225,21 @@ def test_the_predictor_gets_its_detector_inputs_in_the_loop(tmp_path: Path, dete
         assert contact[i] > 700  # each foot stands through most of the first 1.5 s
 
 
-def test_section_4_3_forces_from_the_model_stand_in_for_the_ankle_sensor(tmp_path: Path) -> None:
+@pytest.mark.parametrize("base_acceleration", ["by_parts", "imu"])
+def test_section_4_3_forces_from_the_model_stand_in_for_the_ankle_sensor(
+    tmp_path: Path, base_acceleration: str
+) -> None:
     """estimator.force_source = dynamic_model: the predictor's forces come from the
-    floating-base model on the estimated state; in single support they match the ankle
-    sensor's reading to a few per cent of the weight."""
+    floating-base model on the estimated state (the base's acceleration by parts, or from
+    the trunk IMU); in single support they match the ankle sensor's reading to a few per
+    cent of the weight."""
     settings = load_config(
-        Settings, "configs/scenarios/default.toml", ["estimator.force_source=dynamic_model"]
+        Settings,
+        "configs/scenarios/default.toml",
+        [
+            "estimator.force_source=dynamic_model",
+            f"estimator.model_base_acceleration={base_acceleration}",
+        ],
     )
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
     weight = loop.model.mass * loop.model.gravity

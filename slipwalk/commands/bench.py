@@ -257,8 +257,10 @@ def _contact_force(c: dict[str, Any]) -> list[str]:
     for label, key in (
         ("net force, true state", "net_force_error_true_state"),
         ("net force, estimated state", "net_force_error_estimated_state"),
+        ("net force, estimated state + IMU", "net_force_error_estimated_state_imu"),
         ("single-support foot, true state", "single_support_foot_error_true_state"),
         ("single-support foot, estimated state", "single_support_foot_error_estimated_state"),
+        ("single-support foot, est. state + IMU", "single_support_foot_error_estimated_state_imu"),
     ):
         lines.append(
             f"  {label:<38} {xyz(c[key]['median_xyz_n']):>22}  {xyz(c[key]['p99_xyz_n']):>22}"
