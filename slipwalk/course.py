@@ -37,6 +37,7 @@ from typing import Any
 
 from slipwalk.course_config import CourseConfig
 from slipwalk.errors import UserError
+from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, result_row, run_jobs
 
@@ -140,8 +141,12 @@ def run_course(
     seeds: Sequence[int],
     jobs: int,
     progress: bool | None = None,
+    executor: ExecutorConfig = LOCAL,
 ) -> dict[str, Any]:
-    """Run (or resume) a course and write ``runs.csv``, ``course.json`` and ``course.png``."""
+    """Run (or resume) a course and write ``runs.csv``, ``course.json`` and ``course.png``.
+
+    ``jobs`` local processes run the walks, or the ``executor``'s Ray cluster does.
+    """
     for m in modes:
         if m not in MODES:
             raise UserError(f"--modes: unknown mode {m!r} (known: {', '.join(MODES)})")
@@ -158,6 +163,7 @@ def run_course(
         workers=max(1, jobs),
         progress=progress,
         label="course",
+        executor=executor,
     )
     summary = course_summary(
         rows, modes, mu_grid, max_slip_distance=settings.course.max_slip_distance

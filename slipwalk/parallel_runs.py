@@ -4,9 +4,11 @@ The machinery shared by ``slipwalk course``, ``slipwalk sweep`` and ``slipwalk t
 of :class:`RunJob` (a folder name, the identifying columns of its CSV row, its settings) is
 run by :func:`run_jobs`
 
-* in ``workers`` processes of the ``spawn`` context (each walk in its own process: PyBullet
-  and the QP solver keep native state), or, with ``workers = 0``, one after the other in the
-  calling process (no isolation from a native crash; for debugging and tests);
+* with the local executor (the default), in ``workers`` processes of the ``spawn`` context
+  (each walk in its own process: PyBullet and the QP solver keep native state), or, with
+  ``workers = 0``, one after the other in the calling process (no isolation from a native
+  crash; for debugging and tests); with ``--executor ray``, as Ray tasks on a cluster
+  (:mod:`slipwalk.ray_runs`), the outputs coming back to this machine's ``runs_dir``;
 * with a row per walk appended to a CSV file, and flushed, as each finishes;
 * resumably: a walk whose ``metrics.json`` exists and is not ``interrupted`` is not run again,
   its row is rebuilt from that file;
@@ -32,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.progress import ProgressBar
 
 __all__ = [
@@ -168,6 +171,7 @@ def run_jobs(
     workers: int,
     progress: bool | None = None,
     label: str = "runs",
+    executor: ExecutorConfig = LOCAL,
 ) -> list[dict[str, Any]]:
     """Run (or resume) ``jobs``; write a row per walk to ``csv_path``; return the rows.
 
@@ -177,9 +181,12 @@ def run_jobs(
         csv_path: The CSV file, rewritten: header, the rows of the walks already finished (in
             the order of ``jobs``), then a row per walk as it finishes.
         fields: The CSV columns (``run``, the labels, ``status``, ``error``, metrics).
-        workers: Parallel processes; 0 runs the walks one after the other in this process.
+        workers: Parallel processes; 0 runs the walks one after the other in this process
+            (the local executor; a Ray cluster runs as many walks as it has CPUs).
         progress: Show a progress bar (default: when stderr is a terminal).
         label: Text before the progress bar and in the log.
+        executor: Where the walks run (:mod:`slipwalk.executor_config`); the rows, the CSV
+            and the walks' folders are the same whichever runs them.
 
     Returns:
         The rows: those of finished walks first, then in the order the others finished.
@@ -215,7 +222,11 @@ def run_jobs(
             bar.update(len(rows), f"last: {row['run']} {row['status']}")
 
         try:
-            if workers <= 0:
+            if executor.kind == "ray" and todo:
+                from slipwalk.ray_runs import run_on_ray
+
+                run_on_ray(todo, runs, executor, record)
+            elif workers <= 0:
                 for job in todo:
                     record(run_one(job, str(runs / job.name), in_process=True))
             elif todo:

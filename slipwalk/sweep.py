@@ -45,6 +45,7 @@ from typing import Any
 from slipwalk.config import describe_keys, load_config, parse_override, to_mapping, toml_value
 from slipwalk.course import apply_mu
 from slipwalk.errors import ConfigError, UserError
+from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, run_jobs
 from slipwalk.settings import Settings
@@ -311,6 +312,7 @@ def sweep(
     overrides: Sequence[str] = (),
     jobs: int = 2,
     progress: bool | None = None,
+    executor: ExecutorConfig = LOCAL,
 ) -> SweepResult:
     """Run (or resume) a sweep; write ``sweep.csv``, ``summary.csv`` and ``sweep.json``.
 
@@ -322,6 +324,7 @@ def sweep(
         overrides: ``section.key=value`` applied to the base before the grid values.
         jobs: Parallel processes (0: one run after the other in this process).
         progress: Show a progress bar (default: when stderr is a terminal).
+        executor: Where the walks run (``jobs`` applies to the local executor).
 
     Raises:
         UserError: a key twice in the grid, a grid value the configuration rejects (the
@@ -372,6 +375,7 @@ def sweep(
         workers=jobs,
         progress=progress,
         label="sweep",
+        executor=executor,
     )
     summary = summarize(rows, keys, [{k: _value_label(v) for k, v in p} for p in points])
     _write_summary(out / "summary.csv", keys, summary)

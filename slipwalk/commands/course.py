@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from slipwalk.commands.executor_options import add_executor_options, executor_from_args
 from slipwalk.errors import InputFileError, UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
@@ -49,6 +50,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     )
     p.add_argument("--seeds", default="0-9", help="seeds, e.g. 0-9 or 1,3,5")
     p.add_argument("--jobs", type=int, default=2, help="parallel processes (default 2)")
+    add_executor_options(p)
     p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, config_from_name=True)
 
@@ -64,6 +66,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         raise UserError(f"--mu-grid {args.mu_grid!r}: each mu must be in [0, 2]")
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     seeds = parse_seeds(args.seeds)
+    executor = executor_from_args(args)
     claim_out_dir(args.out, "course", overwrite=args.overwrite)
     summary = run_course(
         settings,
@@ -72,6 +75,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         mu_grid=grid,
         seeds=seeds,
         jobs=args.jobs,
+        executor=executor,
     )
     lines = []
     for mode, data in summary["modes"].items():

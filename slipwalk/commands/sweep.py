@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from slipwalk.commands.executor_options import add_executor_options, executor_from_args
 from slipwalk.errors import UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
@@ -43,6 +44,7 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     p.add_argument(
         "--jobs", type=int, default=2, help="parallel processes (default 2; 0: in this process)"
     )
+    add_executor_options(p)
     p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     p.set_defaults(run=run, default_config=DEFAULT_SCENARIO)
 
@@ -63,6 +65,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         raise UserError(f"--jobs {args.jobs}: 0 (in this process) or more processes")
     grid = [parse_grid(text) for text in args.grid]
     seeds = parse_seeds(args.seeds)
+    executor = executor_from_args(args)
     claim_out_dir(args.out, "sweep", overwrite=args.overwrite)
     result = sweep(
         args.config or args.default_config,
@@ -71,6 +74,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         seeds=seeds,
         overrides=args.overrides,
         jobs=args.jobs,
+        executor=executor,
     )
     keys = [axis.key for axis in grid]
     shown = ("fell", "crossed", "slip_distance_m", "walking_speed_mps", "false_alarms_per_step")
