@@ -94,7 +94,10 @@ def _check_token(address: str) -> None:
 
 
 def connect(executor: ExecutorConfig) -> Any:
-    """Connect this process to the executor's Ray cluster (once); return the ``ray`` module.
+    """Connect this process to the executor's Ray cluster; return the ``ray`` module.
+
+    A process already connected to that cluster stays connected (the walks of each trial of
+    a study reuse the connection).
 
     Without an address, a Ray instance is started on this machine for the command (it stops
     when the command ends).
@@ -104,12 +107,14 @@ def connect(executor: ExecutorConfig) -> Any:
             (or runs another version of Ray).
     """
     ray = _import_ray()
-    if ray.is_initialized():
-        return ray
     address = executor.ray_address
     if address is not None:
         _check_reachable(address)
         _check_token(address)
+    if ray.is_initialized():
+        if address is None or ray.get_runtime_context().gcs_address == address:
+            return ray
+        ray.shutdown()  # connected to another cluster (an earlier call in this process)
     options: dict[str, Any] = {"log_to_driver": False, "logging_level": logging.WARNING}
     if address is None:
         options["include_dashboard"] = False

@@ -36,20 +36,22 @@ Trade-off (``tuned.toml``)
     often than the defaults on the tuning walks, if the baseline is feasible.
 
 Execution
-    A trial's walks run in ``jobs`` processes (:func:`slipwalk.parallel_runs.run_jobs`; 0:
-    in the trial's process); ``workers`` processes run trials at once on the same study,
-    and several ``slipwalk tune`` commands on the same ``DIR`` cooperate the same way (keep
-    ``workers x jobs`` at most the number of cores). The study lives in ``DIR/study.db``
-    (Optuna's RDB storage, SQLite), with heartbeats: a trial whose process was killed is
-    marked failed by the next worker. ``--trials N`` is the number of complete trials the
-    study should have: a second call with the same N only exports (and finishes the
-    holdout); a larger N adds trials. A worker starts no trial when the complete trials and
-    those the other workers are running make N; concurrent workers may still overshoot N
-    when one of theirs is started in the same instant. The sampler (multivariate TPE with
-    constant liar by default) is seeded with ``--sampler-seed`` plus the worker's index and
-    the number of trials already in the study, so that a resumed study does not replay its
-    first samples. Inspect a study with Optuna's own command line, e.g.
-    ``optuna trials --storage sqlite:///DIR/study.db --study-name slipwalk``.
+    A trial's walks run in ``jobs`` processes (:func:`slipwalk.parallel_runs.run_jobs`; 0: in
+    the trial's process), or as Ray tasks with ``--executor ray`` (:mod:`slipwalk.ray_runs`);
+    ``workers`` processes run trials at once on the same study, and several ``slipwalk tune``
+    commands on the same study cooperate the same way (keep ``workers x jobs`` at most the
+    number of cores with the local executor). The study lives in ``DIR/study.db`` (Optuna's RDB
+    storage, SQLite) or in the database of ``--storage`` (PostgreSQL, for processes on several
+    machines: :mod:`slipwalk.study_storage`), with heartbeats: a trial whose process was killed
+    is marked failed by the next worker, and enqueued again once. ``--trials N`` is the number
+    of complete trials the study should have: a second call with the same N only exports (and
+    finishes the holdout); a larger N adds trials. A worker starts no trial when the complete
+    trials and those the other workers are running make N; concurrent workers may still
+    overshoot N when one of theirs is started in the same instant. The sampler (multivariate TPE
+    with constant liar by default) is seeded with ``--sampler-seed`` plus the worker's index and
+    the number of trials already in the study, so that a resumed study does not replay its first
+    samples. Inspect a study with Optuna's own command line, e.g. ``optuna trials --storage
+    sqlite:///DIR/study.db --study-name slipwalk``.
 
 Resume
     Interrupted (Ctrl-C), a trial is marked failed by Optuna (never complete); the next call
@@ -57,10 +59,12 @@ Resume
     ``DIR/walks/<config>/<course>_s<seed>/``, is named by a hash of the trial's values). A
     trial whose walk crashed is failed for good (its error in the trial's user attributes
     and in ``DIR/walks/<config>/tuning.csv``). A trial whose process was killed outright
-    stays "running" until its heartbeat is older than 120 s; it is then failed and, at the
-    next call, enqueued again like an interrupted one.
+    stays "running" until its heartbeat is older than 120 s; the next worker to start a trial
+    (of this command or of another on the same study) then fails it and Optuna's
+    heartbeat-stale trial callback enqueues its values again, once.
 
-Outputs in ``DIR``: ``tune.json`` (the arguments), ``study.db``, ``walks/``, ``trials.csv``
+Outputs in ``DIR``: ``tune.json`` (the arguments), ``study.db`` (unless ``--storage``),
+``walks/`` (the walks of the trials this command ran), ``trials.csv``
 (every trial), ``pareto.csv`` (the feasible Pareto front, the chosen trial marked),
 ``pareto.png``, ``tuned.toml`` (an ``include`` of the first tuning course plus the base
 overrides and the chosen values: ``slipwalk walk --config DIR/tuned.toml``), ``holdout.csv``
@@ -91,10 +95,17 @@ from typing import TYPE_CHECKING, Any
 
 from slipwalk.config import dump_toml, load_config, parse_override
 from slipwalk.errors import ConfigError, SlipwalkError, UserError
+from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json, write_text_atomic
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, run_jobs
 from slipwalk.progress import ProgressBar
 from slipwalk.settings import Settings
+from slipwalk.study_storage import (
+    check_storage_url,
+    default_storage_url,
+    open_storage,
+    shown_url,
+)
 from slipwalk.sweep import apply_seed, check_key, check_same_base, flat_config, toml_text
 from slipwalk.tune_config import TuneConfig
 
@@ -123,7 +134,8 @@ SLIP_AWARE = 'reactions.mode="slip_aware"'
 
 _HEARTBEAT_S = 30
 _GRACE_S = 120
-_SQLITE_TIMEOUT_S = 120
+#: Retries of a trial whose worker died (its heartbeat stopped), by Optuna's callback.
+_STALE_RETRIES = 1
 
 
 class TrialError(SlipwalkError):
@@ -169,11 +181,13 @@ class TuneSetup:
     jobs: int
     sampler: str
     sampler_seed: int
+    storage: str = ""
+    executor: ExecutorConfig = LOCAL
 
     @property
     def storage_url(self) -> str:
-        """SQLite URL of ``DIR/study.db``."""
-        return f"sqlite:///{(Path(self.out) / 'study.db').resolve()}"
+        """The study's storage: ``storage``, or the SQLite URL of ``DIR/study.db``."""
+        return self.storage or default_storage_url(self.out)
 
 
 @dataclass(frozen=True)
@@ -440,12 +454,13 @@ def _storage(setup: TuneSetup) -> Any:
     optuna = _optuna()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return optuna.storages.RDBStorage(
-            setup.storage_url,
-            heartbeat_interval=_HEARTBEAT_S,
-            grace_period=_GRACE_S,
-            engine_kwargs={"connect_args": {"timeout": _SQLITE_TIMEOUT_S}},
-        )
+        retry = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=_STALE_RETRIES)
+    return open_storage(
+        setup.storage_url,
+        heartbeat_interval_s=_HEARTBEAT_S,
+        grace_period_s=_GRACE_S,
+        stale_trial_callback=retry,
+    )
 
 
 def _sampler(setup: TuneSetup, seed: int) -> Any:
@@ -508,6 +523,7 @@ class _Objective:
                 workers=setup.jobs,
                 progress=False,
                 label=f"trial {trial.number}",
+                executor=setup.executor,
             )
         except TrialError as exc:
             trial.set_user_attr("failure", exc.kind)
@@ -629,7 +645,8 @@ def _prepare_study(setup: TuneSetup, base: Settings) -> Any:
     names = [d.name.lower() for d in study.directions]
     if names != list(DIRECTIONS):
         raise UserError(
-            f"{setup.out}/study.db: study {setup.study_name!r} has directions {names}, not "
+            f"{shown_url(setup.storage_url)}: study {setup.study_name!r} has directions {names}, "
+            f"not "
             f"{list(DIRECTIONS)} ({', '.join(OBJECTIVES)}): use another --study or --out"
         )
     study.set_user_attr("objectives", list(OBJECTIVES))
@@ -642,7 +659,10 @@ def _prepare_study(setup: TuneSetup, base: Settings) -> Any:
         study.enqueue_trial(
             baseline_params(setup.space, base), user_attrs={"baseline": True}, skip_if_exists=True
         )
+    # Retried already: by this function (an interrupted trial) or by Optuna's heartbeat-stale
+    # trial callback (a trial whose heartbeat stopped).
     retried = {t.user_attrs.get("retry_of") for t in trials}
+    retried |= {t.system_attrs.get("failed_trial") for t in trials}
     for t in trials:
         if (
             t.state == states.FAIL
@@ -947,6 +967,7 @@ def holdout(
         workers=setup.jobs,
         progress=progress,
         label="holdout",
+        executor=setup.executor,
     )
     result: dict[str, Any] = {
         "courses": [c.name for c in courses],
@@ -1029,6 +1050,8 @@ def tune(
     sampler: str = "tpe",
     sampler_seed: int = 0,
     progress: bool | None = None,
+    storage: str | None = None,
+    executor: ExecutorConfig = LOCAL,
 ) -> TuneResult:
     """Run (or resume) a tuning study, export its results, evaluate the choice on the holdout.
 
@@ -1044,15 +1067,20 @@ def tune(
         trials: Complete trials the study should have.
         workers: Processes running trials at once (1: in this process).
         jobs: Processes running a trial's walks (0: in the trial's process).
-        study_name: The study's name in ``DIR/study.db``.
+        study_name: The study's name in its storage.
         sampler: ``"tpe"`` (multivariate TPE with constraints, constant liar for parallel
             workers), ``"nsga2"`` (NSGA-II with constraints) or ``"random"``.
         sampler_seed: Seed of the sampler (offset by the worker's index and the number of
             trials already in the study, so that a resumed study does not replay its samples).
         progress: Show progress bars (default: when stderr is a terminal).
+        storage: The study's storage URL (:mod:`slipwalk.study_storage`; None:
+            ``DIR/study.db``).
+        executor: Where the walks run; with Ray, the trial workers run on this machine and
+            submit their walks to the cluster.
 
     Raises:
-        UserError: bad courses, seeds, space or overrides; a DIR made with other objectives.
+        UserError: bad courses, seeds, space, overrides or storage; a DIR made with other
+            objectives; an executor or a storage that cannot be reached.
     """
     if not courses:
         raise UserError("--courses: at least one course")
@@ -1088,6 +1116,10 @@ def tune(
             raise UserError(f'course {c.name!r}: course.vary = "none", it has no mu to set')
     base = bases[courses[0].name]
     _check_space(space, base)
+    if storage is not None:
+        check_storage_url(storage)
+    if executor.kind == "ray":
+        executor = _ray_for_workers(executor)
     out = prepare_out_dir(out_dir)
     setup = TuneSetup(
         out=str(out),
@@ -1100,6 +1132,8 @@ def tune(
         jobs=jobs,
         sampler=sampler,
         sampler_seed=sampler_seed,
+        storage=storage or "",
+        executor=executor,
     )
     from slipwalk.config import to_mapping
 
@@ -1117,7 +1151,8 @@ def tune(
         "jobs": jobs,
         "sampler": sampler,
         "sampler_seed": sampler_seed,
-        "storage": setup.storage_url,
+        "storage": shown_url(setup.storage_url),
+        "executor": executor.where,
     }
     _check_record(out, record)
     _write_record(out, record)
@@ -1135,6 +1170,21 @@ def tune(
         chosen=chosen,
         holdout=result_holdout,
     )
+
+
+def _ray_for_workers(executor: ExecutorConfig) -> ExecutorConfig:
+    """Connect to the executor's Ray cluster; the executor the worker processes connect to.
+
+    Without an address the local Ray instance is started here, and the workers are given its
+    address (each would start its own otherwise).
+    """
+    from slipwalk.ray_runs import connect
+
+    ray = connect(executor)
+    if executor.ray_address is not None:
+        return executor
+    address = ray.get_runtime_context().gcs_address
+    return dataclasses.replace(executor, ray_address=address)
 
 
 @contextlib.contextmanager

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from slipwalk.commands.executor_options import add_executor_options, executor_from_args
 from slipwalk.errors import UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
@@ -22,8 +23,9 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
             "values) in slip_aware mode with Optuna: objectives falls and slip distance down, "
             "course speed up, under false_alarms_per_step <= --false-alarms-limit. Every trial "
             "walks each --courses scenario for each --seeds seed. The study is DIR/study.db "
-            "(SQLite): run the command again to resume it, or several at once on the same DIR "
-            "(or --workers N) to share it. Writes DIR/trials.csv, pareto.csv, pareto.png, "
+            "(SQLite) or the database of --storage (PostgreSQL): run the command again to "
+            "resume it, or several at once on the same study (or --workers N) to share it. "
+            "Writes DIR/trials.csv, pareto.csv, pareto.png, "
             "tuned.toml (slipwalk walk --config DIR/tuned.toml) and, on --holdout-courses and "
             "--holdout-seeds the tuning did not see, DIR/holdout.json comparing the default "
             "and the tuned configuration. --trials is the number of complete trials the study "
@@ -57,7 +59,15 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     )
     p.add_argument("--holdout-seeds", default="10,11", help="held-out seeds (default 10,11)")
     p.add_argument("--no-holdout", action="store_true", help="skip the holdout evaluation")
-    p.add_argument("--study", default="slipwalk", help="study name in DIR/study.db")
+    p.add_argument("--study", default="slipwalk", help="study name in its storage")
+    p.add_argument(
+        "--storage",
+        metavar="URL",
+        help="the study's storage: sqlite:///PATH (default DIR/study.db) or "
+        "postgresql://USER[:PASSWORD]@HOST[:PORT]/DATABASE, shared by tune processes on "
+        "several machines",
+    )
+    add_executor_options(p)
     p.add_argument("--space", metavar="FILE", help="search space, a [tune] TOML file")
     p.add_argument(
         "--false-alarms-limit",
@@ -110,6 +120,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
     import dataclasses
 
     from slipwalk.course import parse_seeds
+    from slipwalk.study_storage import default_storage_url, shown_url
     from slipwalk.tune import OBJECTIVES, quiet_optuna, tune
     from slipwalk.tune_config import load_tune_config
 
@@ -125,6 +136,11 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
             raise UserError(f"--false-alarms-limit {args.false_alarms_limit}: a number >= 0")
         space = dataclasses.replace(space, false_alarms_limit=args.false_alarms_limit)
     holdout = not args.no_holdout
+    executor = executor_from_args(args)
+    if args.storage is not None:
+        from slipwalk.study_storage import check_storage_url
+
+        check_storage_url(args.storage)
     claim_out_dir(args.out, "tune", overwrite=args.overwrite)
     with quiet_optuna():
         result = tune(
@@ -143,7 +159,10 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
             study_name=args.study,
             sampler=args.sampler,
             sampler_seed=args.sampler_seed,
+            storage=args.storage,
+            executor=executor,
         )
+    study_url = args.storage or default_storage_url(args.out)
     lines = [f"study {args.study}: {result.complete} complete trials, {result.failed} failed"]
     if result.pareto:
         lines.append("Pareto front (feasible trials):")
@@ -180,7 +199,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         lines += _table(rows)
         lines.append(f"wrote {args.out}/holdout.json")
     lines.append(
-        f"wrote {args.out}/trials.csv, pareto.csv, pareto.png (study: {args.out}/study.db)"
+        f"wrote {args.out}/trials.csv, pareto.csv, pareto.png (study: {shown_url(study_url)})"
     )
     print("\n".join(lines))  # noqa: T201
     return 0 if result.chosen is not None else 1

@@ -1,0 +1,138 @@
+"""``--executor ray``: a tiny course on a real local Ray head (started here) gives the same
+rows and the same ``metrics.json`` as the local process pool, timing fields apart; a walk whose
+Ray worker is killed mid-walk is run again and counted once; bad addresses are one-line user
+errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from services import free_port, ray_head
+
+from slipwalk.cli import main
+from slipwalk.config import load_config
+from slipwalk.course import run_course
+from slipwalk.executor_config import ExecutorConfig
+from slipwalk.settings import Settings
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
+#: Fields of metrics.json measured in wall time (they differ between any two runs).
+TIMING = frozenset(
+    {"tick_us_median", "tick_us_p99", "tick_us_max", "ticks_over_1ms", "physics_us_median"}
+    | {"real_time_factor"}
+)
+
+
+@pytest.fixture(scope="module")
+def head() -> Iterator[str]:
+    with ray_head() as address:
+        yield address
+
+
+def _settings(duration_s: float) -> Settings:
+    return load_config(Settings, SCENARIOS / "patch_course.toml", [f"run.duration={duration_s}"])
+
+
+def _course(out: Path, executor: ExecutorConfig, duration_s: float = 0.25, **kw: Any) -> None:
+    args: dict[str, Any] = dict(modes=["none", "slip_aware"], mu_grid=[0.1], seeds=[0])
+    args.update(kw)
+    run_course(_settings(duration_s), out, jobs=2, progress=False, executor=executor, **args)
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with (out / "runs.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def _metrics(out: Path, run: str) -> dict[str, Any]:
+    data = json.loads((out / "runs" / run / "metrics.json").read_text())
+    return {k: v for k, v in data.items() if k not in TIMING}
+
+
+def test_ray_gives_the_local_results(head: str, tmp_path: Path) -> None:
+    local, remote = tmp_path / "local", tmp_path / "ray"
+    _course(local, ExecutorConfig())
+    _course(remote, ExecutorConfig("ray", head))
+    runs = sorted(r["run"] for r in _rows(local))
+    assert runs == sorted(r["run"] for r in _rows(remote)) and len(runs) == 2
+    for run in runs:
+        assert _metrics(local, run) == _metrics(remote, run), run
+        files = sorted(
+            p.relative_to(local / "runs" / run) for p in (local / "runs" / run).rglob("*")
+        )
+        assert files == sorted(
+            p.relative_to(remote / "runs" / run) for p in (remote / "runs" / run).rglob("*")
+        )
+    by_run = {r["run"]: r for r in _rows(local)}
+    for row in _rows(remote):
+        assert row["status"] == "ok", row["error"]
+        same = {k: v for k, v in row.items() if k != "real_time_factor"}
+        assert same == {k: v for k, v in by_run[row["run"]].items() if k != "real_time_factor"}
+    # Resume: nothing runs again, nothing is counted twice.
+    stamps = {p: p.stat().st_mtime_ns for p in (remote / "runs").glob("*/metrics.json")}
+    _course(remote, ExecutorConfig("ray", head))
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    assert len(_rows(remote)) == 2
+
+
+def _walk_task_pids() -> list[int]:
+    """The processes running a walk task (Ray names them after the task)."""
+    import psutil
+
+    pids = []
+    for proc in psutil.process_iter(["cmdline"]):
+        cmdline = proc.info.get("cmdline") or []
+        if cmdline and cmdline[0].startswith("ray::walk_task"):
+            pids.append(proc.pid)
+    return pids
+
+
+def test_a_killed_worker_is_run_again_and_counted_once(head: str, tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    killed: list[int] = []
+
+    def kill_one() -> None:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and not killed:
+            pids = _walk_task_pids()
+            if pids:
+                time.sleep(3.0)  # well into the walk (its set-up takes about a second)
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+            time.sleep(0.1)
+
+    killer = threading.Thread(target=kill_one)
+    killer.start()
+    _course(out, ExecutorConfig("ray", head), duration_s=1.5, modes=["none"])
+    killer.join()
+    assert killed, "no walk task was seen running"
+    rows = _rows(out)
+    assert len(rows) == 1 and rows[0]["status"] == "ok", rows
+    assert _metrics(out, rows[0]["run"])["interrupted"] is False
+
+
+def test_bad_addresses_are_one_line_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["course", str(SCENARIOS / "patch_course.toml"), "--modes", "none", "--seeds", "0"]
+    base += ["--mu-grid", "0.1", "--set", "run.duration=0.1"]  # never a long walk
+    cases = {
+        "no-port": "expected HOST:PORT",
+        f"127.0.0.1:{free_port()}": "no Ray head answers there",
+    }
+    for address, message in cases.items():
+        argv = [*base, "--out", str(tmp_path / "x"), "--executor", "ray"]
+        assert main([*argv, "--ray-address", address]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
+    assert main([*base, "--out", str(tmp_path / "y"), "--ray-address", "127.0.0.1:1"]) == 2
+    assert "only with --executor ray" in capsys.readouterr().err
