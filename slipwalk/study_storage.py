@@ -4,7 +4,8 @@
   processes of that machine may share the file;
 * ``postgresql://USER[:PASSWORD]@HOST[:PORT]/DATABASE``: a study that ``slipwalk tune``
   processes on several machines share (``pip install slipwalk[cluster]`` brings the driver,
-  psycopg2).
+  psycopg2, which ``postgresql://`` means here: for SQLAlchemy and Optuna's own command line
+  the same URL is ``postgresql+psycopg2://...``).
 
 Either way the storage has Optuna's heartbeats: a running trial records a heartbeat every
 ``heartbeat_interval_s``; one whose heartbeat is older than ``grace_period_s`` (its process
@@ -25,7 +26,14 @@ from urllib.parse import urlsplit
 
 from slipwalk.errors import UserError
 
-__all__ = ["SCHEMES", "check_storage_url", "default_storage_url", "open_storage", "shown_url"]
+__all__ = [
+    "SCHEMES",
+    "check_storage_url",
+    "default_storage_url",
+    "open_storage",
+    "shown_url",
+    "sqlalchemy_url",
+]
 
 SCHEMES = ("sqlite", "postgresql", "postgresql+psycopg2")
 """The URL schemes ``--storage`` accepts."""
@@ -46,6 +54,17 @@ def default_storage_url(out: str | Path) -> str:
 def shown_url(url: str) -> str:
     """``url`` with its password replaced by ``***`` (for messages and ``tune.json``)."""
     return re.sub(r"^([A-Za-z0-9+]+://[^:/@]*):[^@/]*@", r"\1:***@", url)
+
+
+def sqlalchemy_url(url: str) -> str:
+    """``url`` as SQLAlchemy (and Optuna) read it: ``postgresql://`` with the psycopg2 driver.
+
+    (SQLAlchemy's default driver for ``postgresql://`` is psycopg 3, not installed.)
+    """
+    scheme, sep, rest = url.partition("://")
+    if scheme.lower() == "postgresql":
+        return f"postgresql+psycopg2{sep}{rest}"
+    return url
 
 
 def check_storage_url(url: str) -> str:
@@ -84,6 +103,7 @@ def open_storage(
     import sqlalchemy.exc
 
     check_storage_url(url)
+    url = sqlalchemy_url(url)
     if url.startswith("sqlite"):
         engine: dict[str, Any] = {"connect_args": {"timeout": _SQLITE_TIMEOUT_S}}
     else:
