@@ -13,7 +13,7 @@ venv: $(STAMP)
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet -e '.[dev,talos,qp-backends]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,talos,qp-backends,cluster]'
 	@touch $(STAMP)
 
 demo: $(STAMP)
