@@ -1,10 +1,14 @@
 r"""``slipwalk report DIR``: figures and one self-contained HTML page from an output folder.
 
-The folder is the output of one of three commands, told apart by its files:
+The folder is the output of one of five commands, told apart by its files:
 
 * ``walk``: ``metrics.json`` and ``log/`` (a run log, :mod:`slipwalk.runlog`), with
   ``config.toml``; also each ``runs/<run>/`` of a course;
 * ``course``: ``course.json`` and ``runs.csv`` (:mod:`slipwalk.course`);
+* ``sweep``: ``sweep.json`` and ``sweep.csv`` (:mod:`slipwalk.sweep`; the tables and figures
+  of :mod:`slipwalk.report_sweep`);
+* ``tune``: ``tune.json`` and ``trials.csv`` with ``pareto.csv`` (:mod:`slipwalk.tune`; the
+  tables and figures of :mod:`slipwalk.report_tune`);
 * ``estimate``: ``summary.json`` and ``estimates.csv`` (:mod:`estimation.replay`), with
   ``config.toml``; the source log named in ``summary.json`` is read again when it is still
   there (for the tangential force, the acceleration and the ``label`` column).
@@ -60,7 +64,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-KINDS = ("walk", "course", "estimate")
+KINDS = ("walk", "course", "sweep", "tune", "estimate")
 """The output folders a report is made from."""
 
 REPORT_DIR = "report"
@@ -68,7 +72,7 @@ REPORT_DIR = "report"
 
 
 def detect_output(folder: str | Path) -> str:
-    """Which command wrote ``folder``: ``"walk"``, ``"course"`` or ``"estimate"``.
+    """Which command wrote ``folder``: one of :data:`KINDS`.
 
     A folder with one of a command's two marker files counts as that command's (so that a
     missing second file is reported by name when it is read).
@@ -79,6 +83,10 @@ def detect_output(folder: str | Path) -> str:
     d = Path(folder)
     if not d.is_dir():
         raise InputFileError(str(d), "not a folder" if d.exists() else "no such output folder")
+    if (d / "tune.json").exists() or (d / "trials.csv").exists():
+        return "tune"
+    if (d / "sweep.json").exists() or (d / "sweep.csv").exists():
+        return "sweep"
     if (d / "course.json").exists() or (d / "runs.csv").exists():
         return "course"
     if (d / "summary.json").exists() or (d / "estimates.csv").exists():
@@ -88,7 +96,8 @@ def detect_output(folder: str | Path) -> str:
     raise InputFileError(
         str(d),
         "not an output folder of slipwalk walk (metrics.json + log/), course (course.json + "
-        "runs.csv) or estimate (summary.json + estimates.csv)",
+        "runs.csv), sweep (sweep.json + sweep.csv), tune (tune.json + trials.csv) or estimate "
+        "(summary.json + estimates.csv)",
     )
 
 
@@ -109,7 +118,8 @@ def write_report(
     """Write ``folder/report/`` (the PNGs and ``index.html``) from an output folder.
 
     Args:
-        folder: The output folder of ``slipwalk walk``, ``course`` or ``estimate``.
+        folder: The output folder of ``slipwalk walk``, ``course``, ``sweep``, ``tune`` or
+            ``estimate``.
         config: The configuration to read instead of ``folder/config.toml`` (walk and
             estimate outputs; a course's figures do not need one).
         overrides: ``section.key=value`` overrides applied to that configuration (for
@@ -145,6 +155,14 @@ def write_report(
 
         settings = load_settings(src, config, overrides)
         sections = write_estimate(src, out, report, settings, zoom_s)
+    elif kind == "sweep":
+        from slipwalk.report_sweep import write_sweep
+
+        sections = write_sweep(src, out, report)
+    elif kind == "tune":
+        from slipwalk.report_tune import write_tune
+
+        sections = write_tune(src, out, report)
     else:
         from slipwalk.report_course import write_course
 
@@ -153,7 +171,9 @@ def write_report(
     write_text_atomic(report.html, page(title, sections, report))
     keep = {f.path.name for f in report.figures}
     for old in out.glob("*.png"):
-        if old.name not in keep and re.match(r"^(fig\d+_|friction|top_view|course)", old.name):
+        if old.name not in keep and re.match(
+            r"^(fig\d+_|friction|top_view|course|sweep_|pareto|tune_history)", old.name
+        ):
             old.unlink()
     logger.info("report: %d figures in %s", len(report.figures), out)
     return report

@@ -51,6 +51,7 @@ __all__ = [
     "Footprint",
     "PatchRect",
     "contiguous_runs",
+    "figure_of_kind",
     "plot_course_bars",
     "plot_estimates",
     "plot_friction",
@@ -71,11 +72,14 @@ _FIGSIZE_IN: dict[str, tuple[float, float]] = {
     "friction": (11.0, 6.5),
     "top_view": (12.0, 6.0),
     "course_bars": (12.0, 8.0),
+    "sweep_key": (12.0, 4.0),
+    "tune_history": (12.0, 7.5),
 }
 
 FIGURE_SIZES_PX: dict[str, tuple[int, int]] = {
     **{kind: (round(w * DPI), round(h * DPI)) for kind, (w, h) in _FIGSIZE_IN.items()},
     "course": (1100, 440),  # slipwalk.plots.plot_course: 10 x 4 in at 110 dpi
+    "pareto": (700, 500),  # slipwalk.tune.pareto_figure: 7 x 5 in at DPI
 }
 """(width, height) in pixels of each kind of figure; ``course`` is :func:`plot_course`'s."""
 
@@ -109,7 +113,7 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     return target
 
 
-def _figure(kind: str, nrows: int, ncols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
+def figure_of_kind(kind: str, nrows: int, ncols: int = 1, **kwargs: Any) -> tuple[Figure, Any]:
     """A figure of the size of ``kind`` with a grid of axes (always 2-D)."""
     fig, axes = plt.subplots(
         nrows, ncols, figsize=_FIGSIZE_IN[kind], layout="constrained", squeeze=False, **kwargs
@@ -203,7 +207,7 @@ def plot_estimates(
         fall_time_s: Time of the fall (s), drawn as a vertical line, or None.
     """
     sym = "F" if unit == "N" else "mu"
-    fig, axes = _figure("estimates", 2, sharex=True)
+    fig, axes = figure_of_kind("estimates", 2, sharex=True)
     top, bottom = axes[0, 0], axes[1, 0]
     top.plot(t, estimates["s"], color="#1f77b4", label=f"{sym}_s: static estimate (Eq. 54)")
     top.plot(t, estimates["st"], color="#8c564b", label=f"{sym}_st: Stribeck term (Eq. 60)")
@@ -288,7 +292,7 @@ def plot_prediction(
     w = _window(t, window)
     tw = t[w]
     cw = contact[w]
-    fig, axes = _figure("prediction", 3, sharex=True)
+    fig, axes = figure_of_kind("prediction", 3, sharex=True)
     ax_f, ax_a, ax_s = axes[0, 0], axes[1, 0], axes[2, 0]
     sym = "F" if unit == "N" else "mu"
 
@@ -465,7 +469,7 @@ def plot_friction(
         title: Figure title.
     """
     names = list(feet)
-    fig, axes = _figure("friction", len(names), sharex=True)
+    fig, axes = figure_of_kind("friction", len(names), sharex=True)
     by_index = {p.index: p for p in patches}
     norm, cmap = _mu_norm([base_mu, *(p.mu for p in patches)])
     finite_max = [base_mu]
@@ -590,7 +594,7 @@ def plot_top_view(
         state_rule: How a footprint's state was chosen (legend title).
         title: Figure title.
     """
-    fig, axes = _figure("top_view", 1)
+    fig, axes = figure_of_kind("top_view", 1)
     ax: Axes = axes[0, 0]
     norm, cmap = _mu_norm([base_mu, *(p.mu for p in patches)])
     ax.add_patch(
@@ -775,7 +779,7 @@ def plot_course_bars(path: str | Path, summary: Mapping[str, Any]) -> Path:
         summary: The contents of ``course.json`` (``modes -> {mu_crit, grid}``).
     """
     modes = summary["modes"]
-    fig, axes = _figure("course_bars", 2, 2)
+    fig, axes = figure_of_kind("course_bars", 2, 2)
     ax = axes[0, 0]
     names = list(modes)
     crit = [modes[m].get("mu_crit") for m in names]

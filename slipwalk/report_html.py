@@ -10,6 +10,7 @@ import base64
 import html
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -86,16 +87,22 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
+_DECIMAL_TEXT = re.compile(r"^[-+]?(\d+\.\d*|\.\d+|\d+(\.\d*)?[eE][-+]?\d+)$")
+
+
+def _cell(value: Any) -> str:
+    """A table cell's text: numbers (and text that is a decimal number, as CSV cells are) to
+    4 significant digits; other text as it is."""
+    if isinstance(value, str):
+        return _fmt(float(value)) if _DECIMAL_TEXT.match(value.strip()) else value
+    return _fmt(value)
+
+
 def table(header: Sequence[str], rows: Sequence[Sequence[Any]], cls: str = "") -> str:
-    """An HTML table; cells that are not text are formatted, everything is escaped."""
+    """An HTML table; every cell rounded (:func:`_cell`) and escaped."""
     e = html.escape
     head = "".join(f"<th>{e(str(h))}</th>" for h in header)
-    body = "".join(
-        "<tr>"
-        + "".join(f"<td>{e(_fmt(c) if not isinstance(c, str) else c)}</td>" for c in r)
-        + "</tr>"
-        for r in rows
-    )
+    body = "".join("<tr>" + "".join(f"<td>{e(_cell(c))}</td>" for c in r) + "</tr>" for r in rows)
     attr = f' class="{cls}"' if cls else ""
     return f"<table{attr}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 

@@ -14,18 +14,24 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
     p = sub.add_parser(
         "report",
         parents=[common],
-        help="figures and an offline HTML page from a walk, course or estimate output folder",
+        help="figures and an offline HTML page from a walk, course, sweep, tune or estimate "
+        "output folder",
         description=(
             "Read the output folder of slipwalk walk (metrics.json + log/), course (course.json "
-            "+ runs.csv) or estimate (summary.json + estimates.csv) and write DIR/report/: the "
-            "paper's Figs. 9-11 per foot and axis, the friction estimate against the true "
-            "coefficient, a top view of the course, or a course's mu_crit and figures per mode, "
-            "as PNGs, and index.html with every figure embedded and the metrics as tables. "
+            "+ runs.csv), sweep (sweep.json + sweep.csv), tune (tune.json + trials.csv) or "
+            "estimate (summary.json + estimates.csv) and write DIR/report/: the paper's Figs. "
+            "9-11 per foot and axis, the friction estimate against the true coefficient, a top "
+            "view of the course, a course's mu_crit and figures per mode, a sweep's metrics per "
+            "grid key (mean and spread over the seeds), or a study's Pareto front, trial "
+            "history and parameter importances, as PNGs, and index.html with every figure "
+            "embedded and the metrics as tables. "
             "The configuration is the folder's config.toml (--config FILE reads another; --set "
             "overrides keys of it, e.g. --set metrics.slip_speed=0.05)."
         ),
     )
-    p.add_argument("dir", metavar="DIR", help="output folder of walk, course or estimate")
+    p.add_argument(
+        "dir", metavar="DIR", help="output folder of walk, course, sweep, tune or estimate"
+    )
     p.add_argument(
         "--zoom",
         type=float,
