@@ -72,6 +72,27 @@ def _check_reachable(address: str) -> None:
         ) from None
 
 
+def _check_grpc(address: str) -> None:
+    """Raise :class:`UserError` unless ``address`` speaks gRPC, as a Ray head does.
+
+    (Ray retries a server of another kind for minutes before it gives up.)
+    """
+    try:
+        import grpc
+    except ImportError:  # pragma: no cover - a dependency of Ray
+        return
+    channel = grpc.insecure_channel(address)
+    try:
+        grpc.channel_ready_future(channel).result(timeout=_CONNECT_TIMEOUT_S)
+    except grpc.FutureTimeoutError:
+        raise UserError(
+            f"--ray-address {address}: something answers there, but not a Ray head (no gRPC "
+            f"within {_CONNECT_TIMEOUT_S:g} s); give the address `ray start --head` prints"
+        ) from None
+    finally:
+        channel.close()
+
+
 def _check_token(address: str) -> None:
     """Raise :class:`UserError` if Ray asks for a cluster token and this machine has none.
 
@@ -110,6 +131,7 @@ def connect(executor: ExecutorConfig) -> Any:
     address = executor.ray_address
     if address is not None:
         _check_reachable(address)
+        _check_grpc(address)
         _check_token(address)
     if ray.is_initialized():
         if address is None or ray.get_runtime_context().gcs_address == address:

@@ -9,6 +9,7 @@ import csv
 import json
 import os
 import signal
+import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -125,14 +126,17 @@ def test_bad_addresses_are_one_line_errors(
 ) -> None:
     base = ["course", str(SCENARIOS / "patch_course.toml"), "--modes", "none", "--seeds", "0"]
     base += ["--mu-grid", "0.1", "--set", "run.duration=0.1"]  # never a long walk
+    other = socket.create_server(("127.0.0.1", 0))  # answers TCP, not gRPC: not a Ray head
     cases = {
         "no-port": "expected HOST:PORT",
         f"127.0.0.1:{free_port()}": "no Ray head answers there",
+        f"127.0.0.1:{other.getsockname()[1]}": "not a Ray head",
     }
-    for address, message in cases.items():
-        argv = [*base, "--out", str(tmp_path / "x"), "--executor", "ray"]
-        assert main([*argv, "--ray-address", address]) == 2
-        err = capsys.readouterr().err
-        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
+    with other:
+        for address, message in cases.items():
+            argv = [*base, "--out", str(tmp_path / "x"), "--executor", "ray"]
+            assert main([*argv, "--ray-address", address]) == 2
+            err = capsys.readouterr().err
+            assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
     assert main([*base, "--out", str(tmp_path / "y"), "--ray-address", "127.0.0.1:1"]) == 2
     assert "only with --executor ray" in capsys.readouterr().err
