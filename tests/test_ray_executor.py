@@ -1,7 +1,7 @@
 """``--executor ray``: a tiny course on a real local Ray head (started here) gives the same
 rows and the same ``metrics.json`` as the local process pool, timing fields apart; a walk whose
-Ray worker is killed mid-walk is run again and counted once; bad addresses are one-line user
-errors."""
+Ray worker is killed mid-walk is run again and counted once; Ctrl-C on the driver cancels the
+walks on the cluster; bad addresses are one-line user errors."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import json
 import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -25,7 +27,8 @@ from slipwalk.course import run_course
 from slipwalk.executor_config import ExecutorConfig
 from slipwalk.settings import Settings
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ROOT / "configs" / "scenarios"
 #: Fields of metrics.json measured in wall time (they differ between any two runs).
 TIMING = frozenset(
     {"tick_us_median", "tick_us_p99", "tick_us_max", "ticks_over_1ms", "physics_us_median"}
@@ -119,6 +122,30 @@ def test_a_killed_worker_is_run_again_and_counted_once(head: str, tmp_path: Path
     rows = _rows(out)
     assert len(rows) == 1 and rows[0]["status"] == "ok", rows
     assert _metrics(out, rows[0]["run"])["interrupted"] is False
+
+
+def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> None:
+    """Ctrl-C on the driver: exit 130, no walk recorded as done, no walk left running."""
+    out = tmp_path / "cut"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    argv = [sys.executable, "-m", "slipwalk.cli", "course", "patch_course", "--modes", "none"]
+    argv += ["--mu-grid", "0.1,0.2", "--seeds", "0", "--set", "run.duration=5.0", "-q"]
+    argv += ["--executor", "ray", "--ray-address", head, "--out", str(out)]
+    driver = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120.0
+    while not _walk_task_pids() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)
+    driver.send_signal(signal.SIGINT)
+    _, err = driver.communicate(timeout=120)
+    assert driver.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err, err
+    assert all(r["status"] != "ok" for r in _rows(out))
+    deadline = time.monotonic() + 60.0
+    while _walk_task_pids() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not _walk_task_pids(), "a cancelled walk still runs"
 
 
 def test_bad_addresses_are_one_line_errors(
