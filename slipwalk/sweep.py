@@ -349,6 +349,7 @@ def sweep(
         "seeds": list(seeds),
         "overrides": list(overrides),
         "jobs": jobs,
+        "executor": executor.where,
         "base": flat_config(base),
     }
     check_same_base(

@@ -645,9 +645,9 @@ def _prepare_study(setup: TuneSetup, base: Settings) -> Any:
     names = [d.name.lower() for d in study.directions]
     if names != list(DIRECTIONS):
         raise UserError(
-            f"{shown_url(setup.storage_url)}: study {setup.study_name!r} has directions {names}, "
-            f"not "
-            f"{list(DIRECTIONS)} ({', '.join(OBJECTIVES)}): use another --study or --out"
+            f"{shown_url(setup.storage_url)}: study {setup.study_name!r} has directions "
+            f"{names}, not {list(DIRECTIONS)} ({', '.join(OBJECTIVES)}): use another --study, "
+            "--storage or --out"
         )
     study.set_user_attr("objectives", list(OBJECTIVES))
     with warnings.catch_warnings():
