@@ -10,7 +10,8 @@ slipwalk[cluster]``). Contracts:
   driver's disk, whatever machine walked; nothing needs a shared file system);
 * a task whose worker process dies (killed, out of memory, its node gone) is run again by Ray
   up to :data:`MAX_RETRIES` times from a fresh folder, then recorded as the walk's error row,
-  as the local pool records a dead process: a walk gives one row, never two;
+  as the local pool records a dead process: a walk gives one row, never two; the dead
+  worker's temporary folder is removed by the next walk on its machine;
 * Ctrl-C cancels every task not finished (a running walk is interrupted, a queued one never
   starts) and is re-raised: the rows recorded so far stay in the CSV, the rest run on resume;
 * a cluster that fails as a whole (not one task) stops the command with a
@@ -40,7 +41,15 @@ from slipwalk.errors import UserError
 from slipwalk.executor_config import ExecutorConfig
 from slipwalk.parallel_runs import RunJob, result_row, run_one
 
-__all__ = ["MAX_RETRIES", "connect", "pack_folder", "run_on_ray", "unpack_folder", "walk_task"]
+__all__ = [
+    "MAX_RETRIES",
+    "connect",
+    "pack_folder",
+    "remove_orphan_folders",
+    "run_on_ray",
+    "unpack_folder",
+    "walk_task",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -180,9 +189,35 @@ def unpack_folder(data: bytes, folder: Path) -> None:
     part.rename(folder)
 
 
+_TMP_PREFIX = "slipwalk-walk-"
+
+
+def remove_orphan_folders(tmp_root: Path) -> list[Path]:
+    """Remove the walk folders under ``tmp_root`` whose worker process is gone; return them.
+
+    A worker killed outright (SIGKILL, out of memory) cannot remove its temporary folder;
+    the next walk on that machine does (folders are named ``slipwalk-walk-<pid>-...``).
+    """
+    removed = []
+    for path in tmp_root.glob(f"{_TMP_PREFIX}*"):
+        pid_text = path.name.removeprefix(_TMP_PREFIX).split("-", 1)[0]
+        if not pid_text.isdigit() or int(pid_text) == os.getpid():
+            continue
+        try:
+            os.kill(int(pid_text), 0)
+        except ProcessLookupError:
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        except PermissionError:  # another user's live process
+            continue
+    return removed
+
+
 def walk_task(job: RunJob) -> tuple[dict[str, Any], bytes]:
     """A Ray task: the walk of ``job`` in a temporary folder; its row and its files."""
-    with tempfile.TemporaryDirectory(prefix="slipwalk-") as tmp:
+    remove_orphan_folders(Path(tempfile.gettempdir()))
+    prefix = f"{_TMP_PREFIX}{os.getpid()}-"
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
         out = Path(tmp) / "walk"
         row = run_one(job, str(out))
         return row, pack_folder(out)

@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -119,6 +120,8 @@ def test_a_killed_worker_is_run_again_and_counted_once(head: str, tmp_path: Path
     _course(out, ExecutorConfig("ray", head), duration_s=1.5, modes=["none"])
     killer.join()
     assert killed, "no walk task was seen running"
+    # The walk run again removed the killed worker's temporary folder.
+    assert not list(Path(tempfile.gettempdir()).glob(f"slipwalk-walk-{killed[0]}-*"))
     rows = _rows(out)
     assert len(rows) == 1 and rows[0]["status"] == "ok", rows
     assert _metrics(out, rows[0]["run"])["interrupted"] is False
@@ -146,6 +149,24 @@ def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> N
     while _walk_task_pids() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not _walk_task_pids(), "a cancelled walk still runs"
+
+
+def test_orphan_walk_folders_of_dead_workers_are_removed(tmp_path: Path) -> None:
+    from slipwalk.ray_runs import remove_orphan_folders
+
+    gone = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    dead = tmp_path / f"slipwalk-walk-{int(gone.stdout)}-abc"
+    alive = tmp_path / f"slipwalk-walk-{os.getpid()}-def"
+    other = tmp_path / "slipwalk-walk-notapid"
+    for folder in (dead, alive, other):
+        (folder / "walk").mkdir(parents=True)
+    assert remove_orphan_folders(tmp_path) == [dead]
+    assert alive.is_dir() and other.is_dir() and not dead.exists()
 
 
 def test_bad_addresses_are_one_line_errors(
