@@ -15,8 +15,9 @@ slipwalk[cluster]``). Contracts:
 * Ctrl-C cancels every task not finished (a running walk is interrupted, a queued one never
   starts) and is re-raised: the rows recorded so far stay in the CSV, the rest run on resume;
 * a cluster that fails as a whole (not one task) stops the command with a
-  :class:`~slipwalk.errors.UserError` that says how many walks were recorded; the CSV holds
-  them and a second call resumes.
+  :class:`~slipwalk.errors.UserError` that says how many walks were recorded, except a head
+  that goes away, after which Ray itself ends the process (exit status 1); either way the CSV
+  holds the walks recorded and a second call resumes.
 
 A walk's figures do not depend on the executor: the same settings give the same
 ``metrics.json``, timing fields apart (``tick_us_*``, ``physics_us_median``,
