@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -97,9 +98,25 @@ def postgres_server() -> Iterator[str]:
         shutil.rmtree(root, ignore_errors=True)
 
 
+@dataclass(frozen=True)
+class RayHead:
+    """A running Ray head: its address (``127.0.0.1:PORT``) and its ``ray start`` process."""
+
+    address: str
+    pid: int
+
+    def kill(self) -> None:
+        """Kill the head's processes outright (its GCS, raylet and workers), as a crash would."""
+        import psutil
+
+        for child in psutil.Process(self.pid).children(recursive=True):
+            with contextlib.suppress(psutil.NoSuchProcess):
+                child.kill()
+
+
 @contextlib.contextmanager
-def ray_head() -> Iterator[str]:
-    """A Ray head for the test; yields its address ``127.0.0.1:PORT``."""
+def ray_head() -> Iterator[RayHead]:
+    """A Ray head for the test, stopped after it."""
     pytest.importorskip("ray", reason="pip install 'slipwalk[cluster]'")
     ray_bin = Path(sys.executable).parent / "ray"
     if not ray_bin.exists():
@@ -129,7 +146,7 @@ def ray_head() -> Iterator[str]:
     proc = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
     try:
         _wait_for_port(port, 90.0, proc)
-        yield f"127.0.0.1:{port}"
+        yield RayHead(f"127.0.0.1:{port}", proc.pid)
     finally:
         import ray
 

@@ -39,8 +39,8 @@ TIMING = frozenset(
 
 @pytest.fixture(scope="module")
 def head() -> Iterator[str]:
-    with ray_head() as address:
-        yield address
+    with ray_head() as running:
+        yield running.address
 
 
 def _settings(duration_s: float) -> Settings:
@@ -127,15 +127,20 @@ def test_a_killed_worker_is_run_again_and_counted_once(head: str, tmp_path: Path
     assert _metrics(out, rows[0]["run"])["interrupted"] is False
 
 
-def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> None:
-    """Ctrl-C on the driver: exit 130, no walk recorded as done, no walk left running."""
-    out = tmp_path / "cut"
+def _driver(out: Path, address: str, grid: str, duration_s: float = 1.0) -> subprocess.Popen[str]:
+    """``slipwalk course`` on the cluster at ``address``, in a process of its own."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     argv = [sys.executable, "-m", "slipwalk.cli", "course", "patch_course", "--modes", "none"]
-    argv += ["--mu-grid", "0.1,0.2", "--seeds", "0", "--set", "run.duration=5.0", "-q"]
-    argv += ["--executor", "ray", "--ray-address", head, "--out", str(out)]
-    driver = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    argv += ["--mu-grid", grid, "--seeds", "0", "--set", f"run.duration={duration_s}"]
+    argv += ["-q", "--executor", "ray", "--ray-address", address, "--out", str(out)]
+    return subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+
+
+def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> None:
+    """Ctrl-C on the driver: exit 130, no walk recorded as done, no walk left running."""
+    out = tmp_path / "cut"
+    driver = _driver(out, head, "0.1,0.2", duration_s=5.0)
     deadline = time.monotonic() + 120.0
     while not _walk_task_pids() and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -149,6 +154,30 @@ def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> N
     while _walk_task_pids() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not _walk_task_pids(), "a cancelled walk still runs"
+
+
+@pytest.mark.slow
+def test_a_cluster_that_goes_away_leaves_a_resumable_csv(tmp_path: Path) -> None:
+    out, grid = tmp_path / "lost", "0.1,0.2,0.3,0.4,0.5,0.6"
+    with ray_head() as running:
+        driver = _driver(out, running.address, grid)
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and not ((out / "runs.csv").exists() and _rows(out)):
+            time.sleep(0.2)
+        running.kill()
+        driver.communicate(timeout=300)
+    assert driver.returncode != 0
+    done = _rows(out)
+    assert 0 < len(done) < 6 and all(r["status"] == "ok" for r in done), done
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/metrics.json")}
+    with ray_head() as running:
+        again = _driver(out, running.address, grid)
+        _, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    rows = _rows(out)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    assert len({r["run"] for r in rows}) == 6  # none counted twice
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # the walks done not rerun
 
 
 def test_orphan_walk_folders_of_dead_workers_are_removed(tmp_path: Path) -> None:
