@@ -1,7 +1,8 @@
 """``--executor ray``: a tiny course on a real local Ray head (started here) gives the same
 rows and the same ``metrics.json`` as the local process pool, timing fields apart; a walk whose
 Ray worker is killed mid-walk is run again and counted once; Ctrl-C on the driver cancels the
-walks on the cluster; bad addresses are one-line user errors."""
+walks on the cluster; bad addresses are one-line user errors. Marked slow: a head killed
+mid-course, and tune's trial workers on the cluster."""
 
 from __future__ import annotations
 
@@ -178,6 +179,31 @@ def test_a_cluster_that_goes_away_leaves_a_resumable_csv(tmp_path: Path) -> None
     assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
     assert len({r["run"] for r in rows}) == 6  # none counted twice
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # the walks done not rerun
+
+
+@pytest.mark.slow
+def test_tune_workers_send_their_walks_to_the_cluster(head: str, tmp_path: Path) -> None:
+    import optuna
+
+    from slipwalk.tune import CourseSpec, tune
+
+    out = tmp_path / "tune"
+    course = CourseSpec("patch_course", str(SCENARIOS / "patch_course.toml"))
+    result = tune(
+        out,
+        courses=[course],
+        seeds=[0],
+        overrides=["run.duration=0.3"],
+        trials=3,
+        workers=2,
+        progress=False,
+        executor=ExecutorConfig("ray", head),
+    )
+    assert result.complete >= 3
+    study = optuna.load_study(study_name="slipwalk", storage=f"sqlite:///{out / 'study.db'}")
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    walked = sorted(p.parent.parent.name for p in (out / "walks").glob("*/*/metrics.json"))
+    assert walked == sorted(t.user_attrs["config_id"] for t in complete)
 
 
 def test_orphan_walk_folders_of_dead_workers_are_removed(tmp_path: Path) -> None:
