@@ -93,23 +93,28 @@ def _reopen_url(url: str) -> str:
 
 
 def parameter_importances(storage_url: str, study_name: str) -> dict[str, dict[str, float]]:
-    """Per objective, each parameter's importance (PED-ANOVA, summing to 1).
+    """Per objective, each parameter's importance to reaching its best trials.
+
+    Optuna's PED-ANOVA: the top 10 % of the complete trials against all of them, the
+    importances summing to 1 (all 0 with too few complete trials).
 
     Raises:
         Exception: whatever Optuna raises (an unreachable storage, too few trials).
     """
     import optuna
 
-    optuna.logging.set_verbosity(optuna.logging.ERROR)
-    study = optuna.load_study(study_name=study_name, storage=_reopen_url(storage_url))
-    result: dict[str, dict[str, float]] = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for i, (name, _, _) in enumerate(_OBJECTIVES):
-            evaluator = optuna.importance.PedAnovaImportanceEvaluator()
+    from slipwalk.tune import quiet_optuna
 
-            def target(trial: Any, i: int = i) -> float:
-                return float(trial.values[i])
+    result: dict[str, dict[str, float]] = {}
+    with quiet_optuna(), warnings.catch_warnings():
+        study = optuna.load_study(study_name=study_name, storage=_reopen_url(storage_url))
+        warnings.simplefilter("ignore")
+        for i, (name, direction, _) in enumerate(_OBJECTIVES):
+            evaluator = optuna.importance.PedAnovaImportanceEvaluator()
+            sign = 1.0 if direction == "minimize" else -1.0  # PED-ANOVA: lower is better
+
+            def target(trial: Any, i: int = i, sign: float = sign) -> float:
+                return sign * float(trial.values[i])
 
             result[name] = optuna.importance.get_param_importances(
                 study, evaluator=evaluator, target=target
@@ -152,7 +157,7 @@ def write_tune(folder: Path, out: Path, report: Report) -> list[tuple[str, str]]
         raise InputFileError(str(folder / "tune.json"), "corrupt: no 'studies'")
     rows = read_rows(folder / "trials.csv", ["trial", "state", "feasible"], "a trials.csv")
     front = read_rows(folder / "pareto.csv", ["chosen", "trial"], "a pareto.csv")
-    study = next(iter(studies)) if len(studies) == 1 else str(list(studies)[-1])
+    study = str(list(studies)[-1])  # the one trials.csv is of, unless another was added since
     record = studies[study]
     states: dict[str, int] = {}
     for r in rows:

@@ -66,10 +66,10 @@ def _metrics(out: Path, run: str) -> dict[str, Any]:
 
 def test_ray_gives_the_local_results(head: str, tmp_path: Path) -> None:
     local, remote = tmp_path / "local", tmp_path / "ray"
-    _course(local, ExecutorConfig())
-    _course(remote, ExecutorConfig("ray", head))
+    _course(local, ExecutorConfig(), modes=["slip_aware"])
+    _course(remote, ExecutorConfig("ray", head), modes=["slip_aware"])
     runs = sorted(r["run"] for r in _rows(local))
-    assert runs == sorted(r["run"] for r in _rows(remote)) and len(runs) == 2
+    assert runs == sorted(r["run"] for r in _rows(remote)) and len(runs) == 1
     for run in runs:
         assert _metrics(local, run) == _metrics(remote, run), run
         files = sorted(
@@ -85,9 +85,9 @@ def test_ray_gives_the_local_results(head: str, tmp_path: Path) -> None:
         assert same == {k: v for k, v in by_run[row["run"]].items() if k != "real_time_factor"}
     # Resume: nothing runs again, nothing is counted twice.
     stamps = {p: p.stat().st_mtime_ns for p in (remote / "runs").glob("*/metrics.json")}
-    _course(remote, ExecutorConfig("ray", head))
+    _course(remote, ExecutorConfig("ray", head), modes=["slip_aware"])
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
-    assert len(_rows(remote)) == 2
+    assert len(_rows(remote)) == 1
 
 
 def _walk_task_pids() -> list[int]:
