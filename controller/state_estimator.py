@@ -148,6 +148,11 @@ class BaseStateEstimator:
         return self._rot_imu_in_base
 
     @property
+    def invalid_counts(self) -> dict[str, int]:
+        """Ticks whose gyro or accelerometer sample had a non-finite element (held over)."""
+        return {"imu_gyro": self._gyro.invalid_count, "imu_accel": self._accel.invalid_count}
+
+    @property
     def last_accel(self) -> FloatArray:
         """The accelerometer reading of the last update, IMU frame (m/s^2), NaN-free."""
         return self._accel.value

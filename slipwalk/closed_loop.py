@@ -392,6 +392,21 @@ class ClosedLoop:
                 out[i, :3] = force_in_foot
         return out
 
+    def invalid_samples(self) -> dict[str, int]:
+        """Per sensor channel, the ticks whose sample had a non-finite element (a dropout or a
+        spike to NaN): the encoders' and ankle wrenches' were held at their last finite
+        value for the controller, the IMU's for the odometry; ``left.predictor`` and
+        ``right.predictor`` count the samples each slip predictor skipped."""
+        counts = {
+            "joint_positions": self._jq.invalid_count,
+            "joint_velocities": self._jv.invalid_count,
+            "ankle_wrench": self._wrench.invalid_count,
+            **self.estimator.invalid_counts,
+        }
+        for foot, p in zip(FOOT_NAMES, self.predictors, strict=False):
+            counts[f"{foot}.predictor"] = p.invalid_count
+        return counts
+
     def tick(self) -> tuple[SensorReading, GroundTruth, WalkerOutput]:
         """One control tick on the current readings, then one physics step."""
         t0 = time.perf_counter()

@@ -417,6 +417,9 @@ def run_walk(
                 "plan_checks": 0 if reactions is None else reactions.plan_checks,
                 "plan_stops": 0 if reactions is None else reactions.stops,
             }
+            invalid = loop.invalid_samples()
+            counts["invalid_samples"] = invalid
+            counts["invalid_samples_total"] = int(sum(invalid.values()))
             probe = None if reactions is None else reactions.probe
             for outcome in ("held", "slipped", "cut"):
                 counts[f"probes_{outcome}"] = (

@@ -345,3 +345,23 @@ def test_base_velocity_errors_are_horizontal_and_split_by_the_slides() -> None:
     assert e["base_velocity_error_rms_mps"] == e["odometry_velocity_error_rms_mps"]
     assert e["com_filter_velocity_error_rms_mps"] == pytest.approx(0.03)
     assert e["com_filter_velocity_error_max_mps_sliding"] == pytest.approx(0.03)
+
+
+def test_invalid_sensor_samples_are_counted_per_channel(short_walk, tmp_path: Path) -> None:
+    """A fault-free walk counts no invalid sample; with 10 % dropouts on the rate gyro alone
+    (0.5 s, 500 ticks) the gyro's count is that rate within five binomial sigmas and every
+    other channel's stays zero."""
+    metrics = short_walk[0]
+    assert metrics["invalid_samples_total"] == 0
+    assert set(metrics["invalid_samples"]) >= {"imu_gyro", "imu_accel", "ankle_wrench"}
+    faulty, _, _ = _walk(
+        tmp_path,
+        "default.toml",
+        "run.duration=0.5",
+        "sensors.imu_gyro.faults.dropout_probability=0.1",
+    )
+    counts = faulty["invalid_samples"]
+    ticks = faulty["ticks"]
+    expected, sigma = 0.1 * ticks, math.sqrt(ticks * 0.1 * 0.9)
+    assert abs(counts["imu_gyro"] - expected) < 5 * sigma
+    assert all(n == 0 for channel, n in counts.items() if channel != "imu_gyro"), counts

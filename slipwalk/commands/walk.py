@@ -55,6 +55,10 @@ def print_summary(metrics: dict[str, object], out: str) -> None:
         f"{f('tick_us_p99', '{:.0f}')} us p99; real-time factor {f('real_time_factor', '{:.2f}')}",
         f"wrote {out}/log/, {out}/metrics.json, {out}/config.toml",
     ]
+    invalid = metrics.get("invalid_samples")
+    if isinstance(invalid, dict) and any(invalid.values()):
+        faulty = ", ".join(f"{name} {n}" for name, n in invalid.items() if n)
+        lines.insert(-1, f"invalid sensor samples (held or skipped): {faulty}")
     print("\n".join(lines))  # noqa: T201 - the command's report
 
 
