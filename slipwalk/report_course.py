@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import Any
 from slipwalk.errors import InputFileError
 from slipwalk.report_common import FigureFile, Report, number, read_json
 from slipwalk.report_html import column_header, table, unit_of
+from slipwalk.report_spread import read_rows
 
 __all__ = ["write_course"]
 
@@ -67,22 +67,7 @@ _RUN_COLUMNS = (
 
 def _read_runs(path: Path) -> list[dict[str, str]]:
     """The rows of runs.csv (a dict per run, the CSV's text values)."""
-    if not path.is_file():
-        raise InputFileError(str(path), "missing: the per-run rows of this course")
-    try:
-        with path.open(newline="") as fh:
-            reader = csv.DictReader(fh)
-            rows = list(reader)
-            fields = reader.fieldnames or []
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputFileError(str(path), f"cannot be read: {exc}") from None
-    for need in ("run", "mode", "status"):
-        if need not in fields:
-            raise InputFileError(str(path), f"column {need!r} is missing (a runs.csv of course)")
-    for line, row in enumerate(rows, start=2):
-        if None in row or any(v is None for v in row.values()):
-            raise InputFileError(f"{path}: line {line}", "wrong number of fields (truncated?)")
-    return rows
+    return read_rows(path, ("run", "mode", "status"), "a runs.csv of course")
 
 
 def write_course(folder: Path, out: Path, report: Report) -> list[tuple[str, str]]:
