@@ -34,6 +34,23 @@ def _study(url: str, name: str) -> optuna.Study:
     return optuna.load_study(study_name=name, storage=sqlalchemy_url(url))
 
 
+def _setup(out: Path, database: str, study: str, trials: int, sampler: str) -> TuneSetup:
+    """A worker's view of a study on the patch course, seeds 0 and 1."""
+    return TuneSetup(
+        out=str(out),
+        study_name=study,
+        courses=(PATCH,),
+        seeds=(0, 1),
+        overrides=('reactions.mode="slip_aware"',),
+        space=SPACE,
+        trials=trials,
+        jobs=0,
+        sampler=sampler,
+        sampler_seed=0,
+        storage=database,
+    )
+
+
 def test_two_workers_share_one_postgresql_study(
     database: str,
     tmp_path: Path,
@@ -41,19 +58,7 @@ def test_two_workers_share_one_postgresql_study(
 ) -> None:
     out = tmp_path / "t"
     _tune(out, trials=1, holdout_courses=[], storage=database, study_name="shared")
-    setup = TuneSetup(
-        out=str(out),
-        study_name="shared",
-        courses=(PATCH,),
-        seeds=(0, 1),
-        overrides=('reactions.mode="slip_aware"',),
-        space=SPACE,
-        trials=8,
-        jobs=0,
-        sampler="tpe",
-        sampler_seed=0,
-        storage=database,
-    )
+    setup = _setup(out, database, "shared", trials=8, sampler="tpe")
     workers = [threading.Thread(target=_work, args=(setup, i)) for i in range(2)]
     for w in workers:
         w.start()
@@ -78,19 +83,7 @@ def test_a_trial_that_stopped_beating_is_retried_once(
     monkeypatch.setattr(tune_module, "_GRACE_S", 1)
     out = tmp_path / "t"
     _tune(out, trials=2, holdout_courses=[], storage=database, study_name="stale")
-    setup = TuneSetup(
-        out=str(out),
-        study_name="stale",
-        courses=(PATCH,),
-        seeds=(0, 1),
-        overrides=('reactions.mode="slip_aware"',),
-        space=SPACE,
-        trials=2,
-        jobs=0,
-        sampler="random",
-        sampler_seed=0,
-        storage=database,
-    )
+    setup = _setup(out, database, "stale", trials=2, sampler="random")
     # A worker that starts a trial, beats once and dies (no Python left to mark it failed).
     storage = tune_module._storage(setup)
     study = optuna.load_study(study_name="stale", storage=storage)
