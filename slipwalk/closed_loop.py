@@ -396,7 +396,9 @@ class ClosedLoop:
         """Per sensor channel, the ticks whose sample had a non-finite element (a dropout or a
         spike to NaN): the encoders' and ankle wrenches' were held at their last finite
         value for the controller, the IMU's for the odometry; ``left.predictor`` and
-        ``right.predictor`` count the samples each slip predictor skipped."""
+        ``right.predictor`` count the samples each slip predictor skipped (a non-finite
+        input, or a normal force below ``estimator.min_normal_force``, which no loaded or
+        hanging foot gives)."""
         counts = {
             "joint_positions": self._jq.invalid_count,
             "joint_velocities": self._jv.invalid_count,
