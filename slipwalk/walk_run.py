@@ -21,7 +21,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import convex_hull, signed_distance_inside_polygon
+from controller.footsteps import (
+    FootstepPlan,
+    PlannedStep,
+    convex_hull,
+    signed_distance_inside_polygon,
+)
 from controller.robot_model import FOOT_NAMES, RobotModel
 from controller.walker import WalkerOutput
 from controller.wbc import friction_cone_rows
@@ -349,6 +354,44 @@ def _duration(settings: Settings, loop: ClosedLoop) -> tuple[float, bool]:
     return plan.t_end + settings.run.settle_time, True
 
 
+def first_step_off_floor(
+    settings: Settings, plan: FootstepPlan, duration: float, sole_size: tuple[float, float]
+) -> PlannedStep | None:
+    """The first planned step whose sole lands partly off the floor (``floor.x_range``,
+    ``floor.y_range``), among those the run reaches: touch-down within ``duration`` of the
+    plan's start and, with ``run.goal_distance``, up to the first landing at the goal
+    (measured along ``run.path_direction`` from the feet's starting midpoint); None if none.
+    """
+    direction = np.asarray(settings.run.path_direction, dtype=np.float64)
+    direction = direction / np.linalg.norm(direction)
+    first = plan.steps[0] if plan.steps else None
+    if first is None:
+        return None
+    start = 0.5 * (
+        np.array([first.liftoff.x_in_world, first.liftoff.y_in_world])
+        + np.array([first.stance.x_in_world, first.stance.y_in_world])
+    )
+    half = 0.5 * np.array(sole_size[:2])
+    offsets = np.array([[1, 1], [1, -1], [-1, 1], [-1, -1]]) * half
+    (x0, x1), (y0, y1) = settings.floor.x_range, settings.floor.y_range
+    goal = settings.run.goal_distance
+    for step in plan.steps:
+        if step.t_touchdown > plan.t_start + duration:
+            return None
+        landing = step.landing
+        c, s = math.cos(landing.yaw_in_world), math.sin(landing.yaw_in_world)
+        corners = offsets @ np.array([[c, s], [-s, c]]) + (landing.x_in_world, landing.y_in_world)
+        if not (
+            np.all((corners[:, 0] >= x0) & (corners[:, 0] <= x1))
+            and np.all((corners[:, 1] >= y0) & (corners[:, 1] <= y1))
+        ):
+            return step
+        along = float((np.array([landing.x_in_world, landing.y_in_world]) - start) @ direction)
+        if goal > 0.0 and along >= goal:
+            return None
+    return None
+
+
 def run_walk(
     settings: Settings,
     out_dir: str | Path,
@@ -366,6 +409,22 @@ def run_walk(
     loop = ClosedLoop(settings, gui=gui, urdf_dir=out / "urdf")
     n_axes = len(loop.predictors[0].axis_names)
     duration, _ = _duration(settings, loop)
+    off = first_step_off_floor(
+        settings, loop.walker.pattern.plan, duration, loop.description.sole_size
+    )
+    if off is not None:
+        logger.warning(
+            "step %d (touch-down at %.1f s) lands at x = %.2f, y = %.2f m, off the floor "
+            "(floor.x_range = [%g, %g], floor.y_range = [%g, %g] m): the walk steps off its "
+            "edge; make the floor larger or the walk shorter (gait.n_steps, run.duration, "
+            "run.goal_distance)",
+            off.index,
+            off.t_touchdown,
+            off.landing.x_in_world,
+            off.landing.y_in_world,
+            *settings.floor.x_range,
+            *settings.floor.y_range,
+        )
     dt = settings.sim.dt_physics
     n_ticks = round(duration / dt)
     bar = (

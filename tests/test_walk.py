@@ -365,3 +365,30 @@ def test_invalid_sensor_samples_are_counted_per_channel(short_walk, tmp_path: Pa
     expected, sigma = 0.1 * ticks, math.sqrt(ticks * 0.1 * 0.9)
     assert abs(counts["imu_gyro"] - expected) < 5 * sigma
     assert all(n == 0 for channel, n in counts.items() if channel != "imu_gyro"), counts
+
+
+@pytest.mark.parametrize(
+    ("overrides", "off"),
+    [
+        ((), False),  # the default walk: 20 steps of 0.2 m on a floor to x = 8 m
+        (("gait.n_steps=70",), True),  # 70 steps: 14 m, off the floor's end
+        (("gait.n_steps=70", "run.duration=20"), False),  # cut before the end
+        (("gait.n_steps=70", "run.goal_distance=4"), False),  # stops at the goal
+        (("floor.y_range=[-2.0, 0.05]",), True),  # the left sole hangs over the side
+    ],
+)
+def test_a_plan_that_leaves_the_floor_is_found(overrides: tuple[str, ...], off: bool) -> None:
+    """The first planned step whose sole lands partly off the floor, among those the run
+    reaches (its duration, its goal)."""
+    from controller.footsteps import Footstep
+    from slipwalk.walk_run import first_step_off_floor
+
+    settings = load_config(Settings, SCENARIOS / "default.toml", list(overrides))
+    plan = FootstepPlan.from_gait(
+        settings.gait, Footstep("left", 0.0, 0.095, 0.0), Footstep("right", 0.0, -0.095, 0.0)
+    )
+    duration = settings.run.duration or plan.t_end
+    step = first_step_off_floor(settings, plan, duration, (0.24, 0.15))
+    assert (step is not None) == off
+    if step is not None and "gait.n_steps=70" in overrides:
+        assert step.landing.x_in_world + 0.12 > settings.floor.x_range[1]
