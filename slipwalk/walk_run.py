@@ -85,6 +85,13 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
         ),
         c("est_base_position", (3,), "f8", "m", "the controller's root frame origin, world"),
         c("est_base_velocity", (3,), "f8", "m/s", "the controller's root frame velocity, world"),
+        c(
+            "est_base_orientation",
+            (4,),
+            "f8",
+            "1",
+            "the controller's root frame orientation, world, quaternion (x, y, z, w)",
+        ),
         c("odometry_base_velocity", (3,), "f8", "m/s", "leg odometry: root frame velocity, world"),
         c(
             "com_filter_position",
@@ -227,6 +234,7 @@ class TickLogger:
         base, com_filter = loop.base, loop.com_estimator
         b["est_base_position"][k] = base.position_in_world
         b["est_base_velocity"][k] = base.linear_velocity_in_world
+        b["est_base_orientation"][k] = base.quaternion_xyzw
         b["odometry_base_velocity"][k] = loop.estimator.velocity
         if com_filter is not None:
             b["com_filter_position"][k] = com_filter.com_position

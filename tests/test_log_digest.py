@@ -27,13 +27,15 @@ TIMING = frozenset({"control_us", "physics_us", "qp_solve_us"})
 # Columns added since the digest was taken, all zero in the default walk (a new column
 # must not change the others; it is left out so the stored digest stays comparable).
 ADDED = frozenset({"left.probe_force", "right.probe_force"})
-# Columns added since, that are not zero: the CoM filter's, logged beside the odometry.
+# Columns added since, that are not zero: the CoM filter's, logged beside the odometry, and
+# the estimated base orientation.
 ESTIMATES = frozenset(
     {
         "odometry_base_velocity",
         "com_filter_position",
         "com_filter_velocity",
         "com_filter_base_velocity",
+        "est_base_orientation",
     }
 )
 
