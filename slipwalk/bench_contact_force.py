@@ -51,6 +51,7 @@ def bench_contact_force(
     from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
 
     loop = ClosedLoop(settings, urdf_dir=urdf_dir)
+    loop.track_base_acceleration = True  # read below for the IMU version
     try:
         d = loop.description
         model = robot_model_of(d)

@@ -161,8 +161,14 @@ class ClosedLoop:
         self._omega_prev: FloatArray | None = None
         #: The base origin's acceleration in the world from the trunk IMU (m/s^2): Eq. 23
         #: with the lever arm from the base origin to the IMU, the angular acceleration the
-        #: difference of the odometry's angular velocity (zero at the first tick).
+        #: difference of the odometry's angular velocity (zero at the first tick). Updated
+        #: each tick only while ``track_base_acceleration`` (set when section 4.3 measures
+        #: the base acceleration; a caller that reads it sets it too).
         self.base_acceleration_in_world = np.zeros(3)
+        self.track_base_acceleration = (
+            s.estimator.force_source == "dynamic_model"
+            and s.estimator.model_base_acceleration == "imu"
+        )
         self.com_estimator = (
             ComBaseEstimator(self.estimator, s.com_estimator, gravity=s.sim.gravity)
             if self.com_filter_on
@@ -299,7 +305,8 @@ class ClosedLoop:
         else:
             base = odometry
         self.base = base
-        self._base_acceleration(odometry)
+        if self.track_base_acceleration:
+            self._base_acceleration(odometry)
         return base
 
     def _base_acceleration(self, odometry: BaseState) -> None:

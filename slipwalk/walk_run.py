@@ -372,9 +372,9 @@ def first_step_off_floor(
     """
     direction = np.asarray(settings.run.path_direction, dtype=np.float64)
     direction = direction / np.linalg.norm(direction)
-    first = plan.steps[0] if plan.steps else None
-    if first is None:
+    if not plan.steps:
         return None
+    first = plan.steps[0]
     start = 0.5 * (
         np.array([first.liftoff.x_in_world, first.liftoff.y_in_world])
         + np.array([first.stance.x_in_world, first.stance.y_in_world])
