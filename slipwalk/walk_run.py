@@ -42,6 +42,7 @@ FloatArray = npt.NDArray[np.float64]
 __all__ = [
     "TickLogger",
     "base_velocity_errors",
+    "friction_use",
     "log_columns",
     "run_walk",
     "slip_reaction_latencies",
@@ -599,8 +600,48 @@ def walk_metrics(
         else None,
         "zmp_error_m_max_single": float(np.max(zmp_err_single)) if zmp_err_single.size else None,
         **base_velocity_errors(log, settings.metrics.slip_speed),
+        **friction_use(log),
     }
     return metrics
+
+
+def friction_use(
+    log: Mapping[str, npt.NDArray[Any]], min_normal_force: float = 30.0
+) -> dict[str, float | int | None]:
+    """The friction the walk used where one foot carried it (ground truth): the ratio of the
+    true tangential to the true normal force of the only foot in true contact, loaded with
+    more than ``min_normal_force`` (N), over the ticks before the first ``fell`` tick;
+    median, 95th percentile and maximum, and the number of such ticks.
+
+    This is what a gait demands of the floor in single support, whatever the plan assumed:
+    compare it with the plan check's ``max |c''| / g`` of the same gait (the cart-table
+    model leaves out the swing leg and the balance feedback). A foot that sticks stays at or
+    below the floor's coefficient; a sliding one sits at its kinetic friction.
+    """
+    n = len(log["t"])
+    fell = np.flatnonzero(log["fell"])
+    walking = np.arange(n) < (int(fell[0]) if fell.size else n)
+    contact = {f: log[f"{f}.true_contact"].astype(bool) for f in FOOT_NAMES}
+    ratios = []
+    for f, other in (("left", "right"), ("right", "left")):
+        fn = log[f"{f}.true_normal_force"].astype(np.float64)
+        alone = walking & contact[f] & ~contact[other] & (fn > min_normal_force)
+        ratios.append(log[f"{f}.true_tangential_force"][alone].astype(np.float64) / fn[alone])
+    ratio = np.concatenate(ratios)
+    ratio = ratio[np.isfinite(ratio)]
+    if not ratio.size:
+        return {
+            "friction_ratio_single_support_median": None,
+            "friction_ratio_single_support_p95": None,
+            "friction_ratio_single_support_max": None,
+            "friction_ratio_single_support_ticks": 0,
+        }
+    return {
+        "friction_ratio_single_support_median": float(np.median(ratio)),
+        "friction_ratio_single_support_p95": float(np.percentile(ratio, 95)),
+        "friction_ratio_single_support_max": float(np.max(ratio)),
+        "friction_ratio_single_support_ticks": int(ratio.size),
+    }
 
 
 def base_velocity_errors(

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from controller.footsteps import FootstepPlan
 from controller.robot_model import FOOT_NAMES
@@ -21,7 +22,12 @@ from slipwalk.closed_loop import ClosedLoop
 from slipwalk.config import load_config
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
-from slipwalk.walk_run import base_velocity_errors, run_walk, slip_reaction_latencies
+from slipwalk.walk_run import (
+    base_velocity_errors,
+    friction_use,
+    run_walk,
+    slip_reaction_latencies,
+)
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"
 
@@ -392,3 +398,68 @@ def test_a_plan_that_leaves_the_floor_is_found(overrides: tuple[str, ...], off: 
     assert (step is not None) == off
     if step is not None and "gait.n_steps=70" in overrides:
         assert step.landing.x_in_world + 0.12 > settings.floor.x_range[1]
+
+
+def test_friction_use_is_the_lone_foot_ratio_before_the_fall() -> None:
+    """A scripted log of 10 ticks: the left foot alone at ratios 0.1-0.5 (ticks 0-4), both
+    feet down (5-6: not single support), the right foot alone at 0.9 below the load threshold
+    (7), the right foot alone at 0.6 (8), then the fall (9: left out whatever it says)."""
+    n = 10
+    left_contact = np.zeros(n, dtype=bool)
+    left_contact[:7] = True
+    right_contact = np.zeros(n, dtype=bool)
+    right_contact[5:] = True
+    left_fn = np.full(n, 1000.0)
+    right_fn = np.full(n, 1000.0)
+    right_fn[7] = 10.0
+    left_ft = np.zeros(n)
+    left_ft[:5] = [100.0, 200.0, 300.0, 400.0, 500.0]
+    left_ft[5:7] = 790.0  # double support: not counted
+    right_ft = np.full(n, 790.0)
+    right_ft[7] = 9.0
+    right_ft[8] = 600.0
+    fell = np.zeros(n, dtype=bool)
+    fell[9] = True
+    log = {
+        "t": np.arange(n) * 0.001,
+        "fell": fell,
+        "left.true_contact": left_contact,
+        "right.true_contact": right_contact,
+        "left.true_normal_force": left_fn.astype(np.float32),
+        "right.true_normal_force": right_fn.astype(np.float32),
+        "left.true_tangential_force": left_ft.astype(np.float32),
+        "right.true_tangential_force": right_ft.astype(np.float32),
+    }
+    use = friction_use(log)
+    ratios = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
+    assert use["friction_ratio_single_support_ticks"] == 6
+    assert use["friction_ratio_single_support_median"] == pytest.approx(np.median(ratios))
+    assert use["friction_ratio_single_support_p95"] == pytest.approx(np.percentile(ratios, 95))
+    assert use["friction_ratio_single_support_max"] == pytest.approx(0.6)
+    none = friction_use({**log, "fell": np.ones(n, dtype=bool)})
+    assert none["friction_ratio_single_support_ticks"] == 0
+    assert none["friction_ratio_single_support_p95"] is None
+
+
+def test_the_lone_foot_carries_the_ratio_of_the_com_motion(short_walk) -> None:
+    """Newton on the whole robot: with one foot on the ground, its force is m (c'' + g), so its
+    tangential-to-normal ratio is |c''_xy| / (g + c''_z) of the true CoM (twice
+    differentiated, Savitzky-Golay over 31 ms). Measured: within 0.001 at the median on the
+    brisk and slow gaits; a force of the other foot, a wrong frame or a missing component is
+    off by more than the ratio itself (0.02-0.08)."""
+    metrics, log, _, _ = short_walk
+    acc = scipy.signal.savgol_filter(
+        log["com_position"].astype(np.float64), 31, 3, deriv=2, delta=0.001, axis=0
+    )
+    from_com = np.hypot(acc[:, 0], acc[:, 1]) / (9.81 + acc[:, 2])
+    diffs, ratios = [], []
+    for f, other in (("left", "right"), ("right", "left")):
+        fn = log[f"{f}.true_normal_force"].astype(np.float64)
+        alone = log[f"{f}.true_contact"] & ~log[f"{other}.true_contact"] & (fn > 30.0)
+        alone[:50] = alone[-50:] = False  # the filter's ends
+        ratio = log[f"{f}.true_tangential_force"][alone] / fn[alone]
+        ratios.append(ratio)
+        diffs.append(np.abs(ratio - from_com[alone]))
+    assert metrics["friction_ratio_single_support_ticks"] > 0
+    assert np.median(np.concatenate(ratios)) > 0.01  # the CoM does accelerate on the foot
+    assert np.median(np.concatenate(diffs)) < 0.005
