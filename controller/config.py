@@ -94,6 +94,13 @@ class ControllerConfig:
         doc="a stance foot whose slip detector fires stops anchoring the odometry and is "
         "anchored again where it comes to rest",
     )
+    heading_time_constant: float = setting(
+        0.0,
+        unit="s",
+        doc="time constant with which the anchored stance soles' yaw pulls the gyro's heading "
+        "back (a gyro bias b then leaves an error of b times this, not b t); 0: the gyro alone",
+        ge=0.0,
+    )
     cone_facets: int = setting(
         8,
         unit="1",

@@ -23,6 +23,22 @@ anchored anew where the estimate puts it once it is no longer named (the foot ha
 rest). Invalid readings (dropouts, NaN) are replaced by the last valid value of the same
 element.
 
+**Heading from the stance soles.** Nothing in the IMU observes yaw, so the gyro's bias
+integrates into the heading (1 mrad/s: 3.4 deg a minute). A sole that sticks does not turn
+either: when a foot is anchored, its yaw in the world (the estimated base rotation times the
+kinematic sole rotation) is anchored with it, and while it stays anchored the difference
+:math:`e = \psi_{anchor} - \psi_{sole}` (load-weighted over the anchored feet) is how far the
+heading estimate has turned since. A yaw offset :math:`\delta` applied before the attitude
+integrates :math:`\dot\delta = e / \tau` (``heading_time_constant``): a first-order loop,
+so a constant gyro bias b leaves a heading error of :math:`b \tau` instead of
+:math:`b t`. The heading is carried from stance to stance by the kinematics, like the
+position: in double support it is handed from the old sole to the new one (the turn that the
+standing sole measures is added to the new sole's estimated yaw), so the gyro's drift is not
+frozen into each new anchor. The sole chain drifts by itself (0.23 deg a minute on the default
+walk, where an unbiased gyro stays within 0.04 deg), so the correction is off by default. A
+sole that turns while it is anchored (a torsional slide that nobody names as slipping) turns
+the estimate with it.
+
 With ``track_com``, the same kinematics also give the CoM relative to the base
 (:attr:`BaseStateEstimator.com_from_base_in_world` and its velocity), which the paper's CoM
 filter needs for Eqs. 23 and 39-40 (:mod:`controller.com_base_estimator`).
@@ -101,6 +117,7 @@ class BaseStateEstimator:
         initial_yaw: float = 0.0,
         dt: float = 0.001,
         velocity_time_constant: float = 0.01,
+        heading_time_constant: float = 0.0,
         track_com: bool = False,
     ) -> None:
         self.model = model
@@ -122,6 +139,11 @@ class BaseStateEstimator:
         self.rotation = self._rot_yaw0.copy()
         self.angular_velocity = np.zeros(3)
         self._anchors: dict[str, FloatArray] = {}
+        self._anchor_yaws: dict[str, float] = {}
+        #: Yaw offset (rad) applied before the attitude filter's rotation: the heading
+        #: correction from the stance soles (0 with ``heading_time_constant`` = 0).
+        self.heading_offset = 0.0
+        self._heading_gain = dt / heading_time_constant if heading_time_constant > 0.0 else 0.0
         self._dt = dt
         self._alpha = 1.0 - math.exp(-dt / velocity_time_constant)
         self._initialized = False
@@ -186,7 +208,12 @@ class BaseStateEstimator:
         gyro = self._gyro(gyro_in_imu)
         accel = self._accel(accel_in_imu)
         self.attitude.update(gyro, accel)
-        rot_imu = self._rot_yaw0 @ self.attitude.rotation_matrix
+        rot_yaw = (
+            self._rot_yaw0
+            if not self.heading_offset
+            else _rot_z(self.heading_offset) @ self._rot_yaw0
+        )
+        rot_imu = rot_yaw @ self.attitude.rotation_matrix
         rot = rot_imu @ self._rot_imu_in_base.T
         self.rotation = rot
         omega_world = rot_imu @ (gyro - self.attitude.gyro_bias)
@@ -207,12 +234,15 @@ class BaseStateEstimator:
             np.matmul(rot, data.vcom[0], out=self.com_from_base_velocity_in_world)
         lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         weights, positions, velocities = [], [], []
+        soles: dict[str, tuple[float, FloatArray]] = {}  # the heading's inputs
         for i, foot in enumerate(FOOT_NAMES):
             if foot not in stance or foot in slipping:
                 self._anchors.pop(foot, None)
+                self._anchor_yaws.pop(foot, None)
                 continue
             fid = self._foot_ids[i]
-            p_rel = rot @ pin.updateFramePlacement(pm, data, fid).translation
+            placement = pin.updateFramePlacement(pm, data, fid)
+            p_rel = rot @ placement.translation
             # Velocity of the sole with the base's linear velocity at zero, world axes.
             v_rel = rot @ pin.getFrameVelocity(pm, data, fid, lwa).linear
             if foot not in self._anchors:
@@ -223,6 +253,10 @@ class BaseStateEstimator:
             weights.append(max(float(load[i]), 1.0))
             positions.append(self._anchors[foot] - p_rel)
             velocities.append(-v_rel)
+            if self._heading_gain:
+                soles[foot] = (weights[-1], rot @ placement.rotation)
+        if soles:
+            self._correct_heading(soles)
         self.anchored_feet = len(weights)
         if weights:
             w = np.asarray(weights) / sum(weights)
@@ -240,3 +274,29 @@ class BaseStateEstimator:
         return BaseState(
             self.position.copy(), self._quat.copy(), self.velocity.copy(), omega_world.copy()
         )
+
+    def _correct_heading(self, soles: dict[str, tuple[float, FloatArray]]) -> None:
+        """One step of the heading loop (module docstring) from the anchored stance soles:
+        ``soles`` maps each to its load weight and its rotation in the world as estimated.
+
+        A newly anchored sole takes the heading the soles already anchored carry (their
+        turn, added to its estimated yaw), not the estimate's: in double support the
+        kinematics hand the heading from the old sole to the new one, so the gyro's drift is
+        not frozen into each new anchor.
+        """
+        turns: dict[str, float] = {}
+        for foot, (_, r_sole) in soles.items():
+            if foot in self._anchor_yaws:
+                turn = self._anchor_yaws[foot] - math.atan2(r_sole[1, 0], r_sole[0, 0])
+                turns[foot] = math.atan2(math.sin(turn), math.cos(turn))
+        carried = _weighted_mean(turns, soles) if turns else 0.0
+        for foot, (_, r_sole) in soles.items():
+            if foot not in turns:
+                self._anchor_yaws[foot] = math.atan2(r_sole[1, 0], r_sole[0, 0]) + carried
+                turns[foot] = carried
+        self.heading_offset += self._heading_gain * _weighted_mean(turns, soles)
+
+
+def _weighted_mean(values: dict[str, float], soles: dict[str, tuple[float, FloatArray]]) -> float:
+    total = sum(soles[foot][0] for foot in values)
+    return sum(soles[foot][0] * value for foot, value in values.items()) / total

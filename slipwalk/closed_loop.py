@@ -154,6 +154,7 @@ class ClosedLoop:
             initial_base_position_in_world=(x0, y0, 0.0),
             initial_yaw=s.sim.initial_yaw,
             dt=s.sim.dt_physics,
+            heading_time_constant=s.controller.heading_time_constant,
             track_com=self.com_filter_on,
         )
         self._gravity = s.sim.gravity

@@ -90,3 +90,65 @@ def test_two_gravities_are_rejected_with_the_key_and_the_reference() -> None:
     load_config(Settings, scenario, ["com_estimator.com_height=0.6"])
     with pytest.raises(ConfigError, match=r"com_estimator\.dt.*sim\.dt_physics"):
         load_config(Settings, scenario, ["com_estimator.dt=0.002"])
+
+
+def _yaw(rotation: np.ndarray) -> float:
+    return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+
+
+def test_the_stance_soles_bound_the_heading_drift_of_a_biased_gyro(
+    standing: tuple[RobotModel, np.ndarray],
+) -> None:
+    """Standing still on both feet for 20 s with a gyro that reads 1 mrad/s of yaw rate that
+    is not there: the gyro alone turns the heading by the bias times the time (20 mrad; the
+    attitude filter cannot see a yaw bias); with the soles' heading at a time constant tau
+    of 0.5 s the first-order loop leaves the bias times tau (0.5 mrad), whatever the
+    time. Roll, pitch and position are untouched by the correction."""
+    model, q_stand = standing
+    bias, tau, dt, duration = 1e-3, 0.5, 0.001, 20.0
+    gyro, accel = np.array([0.0, 0.0, bias]), np.array([0.0, 0.0, 9.81])
+    loads, both, zeros = np.array([500.0, 500.0]), ("left", "right"), np.zeros(model.n_joints)
+    estimators = {
+        t: BaseStateEstimator(
+            model,
+            AttitudeEstimator.from_config(AttitudeConfig()),
+            initial_base_position_in_world=(0.0, 0.0, 0.0),
+            dt=dt,
+            heading_time_constant=t,
+        )
+        for t in (0.0, tau)
+    }
+    for _ in range(round(duration / dt)):
+        for odo in estimators.values():
+            odo.update(gyro, accel, q_stand, zeros, both, loads)
+    gyro_alone, corrected = estimators[0.0], estimators[tau]
+    assert _yaw(gyro_alone.rotation) == pytest.approx(bias * duration, rel=0.05)
+    assert _yaw(corrected.rotation) == pytest.approx(bias * tau, rel=0.05)
+    assert gyro_alone.heading_offset == 0.0
+    np.testing.assert_allclose(corrected.rotation[2], gyro_alone.rotation[2], atol=1e-9)
+    np.testing.assert_allclose(corrected.position[:2], 0.0, atol=1e-3)
+
+
+def test_the_heading_is_handed_from_sole_to_sole_not_re_read_from_the_gyro(
+    standing: tuple[RobotModel, np.ndarray],
+) -> None:
+    """Walking in place as the odometry sees it: the stance set cycles through both feet,
+    the right alone, both, the left alone (0.25 s each, 80 re-anchorings in 20 s) under the
+    same 1 mrad/s gyro bias. Each new sole takes the heading of the sole that stands, so the
+    error stays at the bias times tau (0.5 mrad); anchoring each new sole at the estimate's
+    own heading would add up to b tau per re-anchoring (11 mrad measured)."""
+    model, q_stand = standing
+    bias, tau, dt = 1e-3, 0.5, 0.001
+    odo = BaseStateEstimator(
+        model,
+        AttitudeEstimator.from_config(AttitudeConfig()),
+        initial_base_position_in_world=(0.0, 0.0, 0.0),
+        dt=dt,
+        heading_time_constant=tau,
+    )
+    gyro, accel = np.array([0.0, 0.0, bias]), np.array([0.0, 0.0, 9.81])
+    loads, zeros = np.array([500.0, 500.0]), np.zeros(model.n_joints)
+    cycle = (("left", "right"), ("right",), ("left", "right"), ("left",))
+    for k in range(20_000):
+        odo.update(gyro, accel, q_stand, zeros, cycle[(k // 250) % 4], loads)
+    assert abs(_yaw(odo.rotation)) < 2 * bias * tau
