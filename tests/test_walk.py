@@ -452,14 +452,17 @@ def test_the_lone_foot_carries_the_ratio_of_the_com_motion(short_walk) -> None:
         log["com_position"].astype(np.float64), 31, 3, deriv=2, delta=0.001, axis=0
     )
     from_com = np.hypot(acc[:, 0], acc[:, 1]) / (9.81 + acc[:, 2])
-    diffs, ratios = [], []
+    diffs, ratios, newton = [], [], []
     for f, other in (("left", "right"), ("right", "left")):
         fn = log[f"{f}.true_normal_force"].astype(np.float64)
         alone = log[f"{f}.true_contact"] & ~log[f"{other}.true_contact"] & (fn > 30.0)
         alone[:50] = alone[-50:] = False  # the filter's ends
         ratio = log[f"{f}.true_tangential_force"][alone] / fn[alone]
         ratios.append(ratio)
+        newton.append(from_com[alone])
         diffs.append(np.abs(ratio - from_com[alone]))
     assert metrics["friction_ratio_single_support_ticks"] > 0
     assert np.median(np.concatenate(ratios)) > 0.01  # the CoM does accelerate on the foot
     assert np.median(np.concatenate(diffs)) < 0.005
+    median_from_com = float(np.median(np.concatenate(newton)))
+    assert abs(metrics["friction_ratio_single_support_median"] - median_from_com) < 0.005
