@@ -447,11 +447,16 @@ def test_the_lone_foot_carries_the_ratio_of_the_com_motion(short_walk) -> None:
     differentiated, Savitzky-Golay over 31 ms). Measured: within 0.001 at the median on the
     brisk and slow gaits; a force of the other foot, a wrong frame or a missing component is
     off by more than the ratio itself (0.02-0.08)."""
-    metrics, log, _, _ = short_walk
+    metrics, log, settings, _ = short_walk
     acc = scipy.signal.savgol_filter(
-        log["com_position"].astype(np.float64), 31, 3, deriv=2, delta=0.001, axis=0
+        log["com_position"].astype(np.float64),
+        31,
+        3,
+        deriv=2,
+        delta=settings.sim.dt_physics,
+        axis=0,
     )
-    from_com = np.hypot(acc[:, 0], acc[:, 1]) / (9.81 + acc[:, 2])
+    from_com = np.hypot(acc[:, 0], acc[:, 1]) / (settings.sim.gravity + acc[:, 2])
     diffs, ratios, newton = [], [], []
     for f, other in (("left", "right"), ("right", "left")):
         fn = log[f"{f}.true_normal_force"].astype(np.float64)
