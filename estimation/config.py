@@ -173,8 +173,18 @@ class EstimatorConfig:
         "the tangential magnitude as sqrt(F_x^2 + F_y^2 + (M_z / rho)^2), an ellipsoidal limit "
         "surface (Goyal, Ruina and Papadopoulos 1991; Howe and Cutkosky 1996): a sole that "
         "turns while it slides spends friction on the torsion and its |F_t| / F_N falls below "
-        "mu; rho is the sole's torsional friction radius; 0: the paper, forces only",
+        "mu; rho is the sole's torsional friction radius (with torsion_radius_model = "
+        '"sole_corners": its floor); 0: the paper, forces only',
         ge=0.0,
+    )
+    torsion_radius_model: Literal["fixed", "sole_corners"] = setting(
+        "fixed",
+        unit="-",
+        doc='extension, with torsion_radius > 0: "fixed" takes rho = torsion_radius; '
+        '"sole_corners" takes each sample\'s rho from its centre of pressure, the load-weighted '
+        "distance of the sole's four corners loaded bilinearly "
+        "(estimation.torsion.corner_torsion_radius; the walker gives it from its sole size), "
+        "floored at torsion_radius",
     )
     static_reset_on_slip: bool = setting(
         False,
@@ -218,6 +228,13 @@ class EstimatorConfig:
                 self.torsion_radius,
                 '0 with axes = "xy" (the torsion enters the one tangential magnitude of axes = '
                 '"norm")',
+            )
+        if self.torsion_radius_model == "sole_corners" and self.torsion_radius <= 0.0:
+            raise FieldError(
+                "torsion_radius",
+                self.torsion_radius,
+                '> 0 with torsion_radius_model = "sole_corners" (the floor of the radius: a '
+                "centre of pressure at a corner leaves the sole no torsional friction)",
             )
 
     @property

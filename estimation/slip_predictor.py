@@ -43,7 +43,7 @@ import numpy.typing as npt
 from estimation.config import EstimatorConfig
 from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
 
-__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch", "sole_torsion"]
+__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
@@ -69,25 +69,6 @@ def _quantile(values: list[float], q: float) -> float:
     if lo + 1 >= len(mags):
         return mags[-1]
     return mags[lo] + (position - lo) * (mags[lo + 1] - mags[lo])
-
-
-def sole_torsion(
-    fx: float, fy: float, fz: float, mx: float, my: float, mz: float, sensor_height: float
-) -> float:
-    """Yaw moment (N m) of a foot wrench about the sole's centre of pressure.
-
-    The wrench ``(f, m)`` is measured at a sensor ``sensor_height`` above the sole, in the foot
-    frame (any sign convention: the moment is transported, not interpreted). The centre of
-    pressure ``p`` is the point of the sole plane about which the horizontal moment vanishes,
-    :math:`p_x = -(m_y + h f_x) / f_z`, :math:`p_y = (m_x - h f_y) / f_z`; the yaw moment about
-    it is :math:`m_z - p_x f_y + p_y f_x`. NaN when ``fz`` is 0 or not finite.
-    """
-    if not (_isfinite(fz) and fz != 0.0):
-        return math.nan
-    h = sensor_height
-    px = -(my + h * fx) / fz
-    py = (mx - h * fy) / fz
-    return mz - px * fy + py * fx
 
 
 class FootSlipPredictor:
@@ -123,6 +104,7 @@ class FootSlipPredictor:
         "_recovery",
         "_recovery_delay_samples",
         "_rho",
+        "_rho_per_sample",
         "_settle_samples",
         "_since_flag",
         "_since_slip",
@@ -168,6 +150,7 @@ class FootSlipPredictor:
         self._contact_samples = 0
         self._det_counts = [0] * len(self.axis_names)
         self._rho = config.torsion_radius
+        self._rho_per_sample = config.torsion_radius_model == "sole_corners"
         self._per_slip = config.slip_statistic != "min"
         self._quantile = config.slip_quantile  # used by "quantile" only
         self._statistic = _median if config.slip_statistic == "median" else self._slip_quantile
@@ -220,6 +203,7 @@ class FootSlipPredictor:
         ffx: float = math.nan,
         ffy: float = math.nan,
         mz: float = 0.0,
+        rho: float = math.nan,
     ) -> int:
         """Process one sample and return the foot's state (a :class:`SlipState` value).
 
@@ -229,7 +213,12 @@ class FootSlipPredictor:
             ffx, ffy: Sole friction force in the foot frame (N); needed only by the
                 ``sole_force`` detector.
             mz: Yaw moment of the floor on the sole about its centre of pressure (N m,
-                :func:`sole_torsion`); used with ``torsion_radius > 0`` (must then be finite).
+                :func:`~estimation.torsion.sole_torsion`); used with ``torsion_radius > 0``
+                (must then be finite).
+            rho: This sample's torsional friction radius (m), used with
+                ``torsion_radius_model = "sole_corners"``
+                (:func:`~estimation.torsion.corner_torsion_radius`): the larger of it and
+                ``torsion_radius`` is taken (NaN: ``torsion_radius``).
         """
         self.samples += 1
         accel = self._detector_accel
@@ -285,7 +274,8 @@ class FootSlipPredictor:
             if self._rho > 0.0:
                 # Extension: the torsion the sole carries spends friction too (ellipsoidal
                 # limit surface); it enters both the tangential and the friction magnitude.
-                tz = mz / self._rho
+                floor = self._rho
+                tz = mz / (rho if self._rho_per_sample and rho > floor else floor)
                 tz2 = tz * tz
                 t = (_sqrt(fx * fx + fy * fy + tz2),)
                 f = (_sqrt(ffx * ffx + ffy * ffy + tz2),)
@@ -403,13 +393,15 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
         config: The estimator configuration.
         signals: ``fx, fy, fz`` (N) and ``ax, ay`` (m/s^2), ``ffx, ffy`` (N) for the
             ``sole_force`` detector, and ``mz`` (N m, the sole's torsion about its centre of
-            pressure, zero if absent) for ``torsion_radius > 0``; equal-length 1-D arrays.
+            pressure, zero if absent) for ``torsion_radius > 0`` and ``rho`` (m, the
+            sample's torsional friction radius, ``torsion_radius`` if absent); equal-length
+            1-D arrays.
 
     Returns:
         The per-sample outputs; bit-identical to calling ``update`` sample by sample.
     """
     predictor = FootSlipPredictor(config)
-    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz"]
+    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz", "rho"]
     cols = []
     n = -1
     for name in names:
@@ -436,9 +428,9 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
     update = predictor.update
     axes = predictor.axes
     states = predictor.axis_states
-    fx, fy, fz, ax, ay, ffx, ffy, mz = cols
+    fx, fy, fz, ax, ay, ffx, ffy, mz, rho = cols
     for k in range(n):
-        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k], mz[k])
+        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k], mz[k], rho[k])
         valid[k] = predictor.valid
         contact[k] = predictor.contact
         detected[k] = predictor.slip_detected

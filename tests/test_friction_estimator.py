@@ -16,9 +16,8 @@ import pytest
 
 from estimation.config import EstimatorConfig, FrictionPrior
 from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
-from estimation.slip_predictor import FootSlipPredictor, predict_batch, sole_torsion
+from estimation.slip_predictor import FootSlipPredictor, predict_batch
 from estimation.synthetic import SyntheticFoot, simulate_foot
-from slipwalk.errors import FieldError
 
 NO, TENDS, SLIP = (int(s) for s in SlipState)
 
@@ -551,46 +550,6 @@ def test_step5_once_per_slip_with_its_statistic(statistic: str, q: float) -> Non
     p.update(10.0, 0.0, fz, 0.0, 0.0)
     expected = ratios.min() if statistic == "min" else np.quantile(ratios, q)
     assert p.axes[0].f_c == pytest.approx(expected, rel=1e-9)
-
-
-def test_sole_torsion_is_the_yaw_moment_about_the_centre_of_pressure() -> None:
-    """A floor wrench made of a force f at a known point p of the sole plus a pure yaw
-    couple tau, transported to a sensor h above the sole centre: sole_torsion gives tau back,
-    whatever p and f (seeded)."""
-    rng = np.random.default_rng(11)
-    h = 0.124
-    for _ in range(20):
-        f = np.array([*rng.uniform(-80.0, 80.0, 2), rng.uniform(200.0, 1200.0)])
-        p = np.array([*rng.uniform(-0.1, 0.1, 2), -h])  # relative to the sensor
-        tau = rng.uniform(-10.0, 10.0)
-        m = np.cross(p, f) + np.array([0.0, 0.0, tau])  # moment about the sensor
-        assert sole_torsion(*f, *m, h) == pytest.approx(tau, abs=1e-9)
-    assert math.isnan(sole_torsion(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, h))
-
-
-def test_torsion_radius_counts_the_friction_a_turning_sole_spends() -> None:
-    """A sole that slides while it turns on a mu = 0.1 floor: its force and torsion lie on the
-    ellipsoidal limit surface (F_t / (mu F_N))^2 + (M_z / (mu F_N rho))^2 = 1, here with
-    F_t = 0.06 F_N. The paper's estimate (forces only) is 0.06; with torsion_radius = rho it
-    is mu."""
-    mu, rho, fz = 0.1, 0.1, 800.0
-    ft = 0.06 * fz
-    tau = rho * math.sqrt((mu * fz) ** 2 - ft**2)
-    estimates = {}
-    for radius in (0.0, rho):
-        cfg = EstimatorConfig(
-            axes="norm", domain="coefficient", torsion_radius=radius, sample_period=0.001
-        )
-        p = FootSlipPredictor(cfg)
-        for _ in range(50):
-            p.update(5.0, 0.0, fz, 0.0, 0.0, mz=0.0)
-        accel = 2.0
-        p.update(ft + cfg.foot_mass * accel, 0.0, fz, accel, 0.0, mz=tau)
-        estimates[radius] = p.axes[0].f_c
-    assert estimates[0.0] == pytest.approx(0.06, rel=1e-9)
-    assert estimates[rho] == pytest.approx(mu, rel=1e-9)
-    with pytest.raises(FieldError, match="torsion_radius"):
-        EstimatorConfig(axes="xy", torsion_radius=0.1)
 
 
 def test_flag_hold_extends_each_flag_and_never_outlives_the_contact() -> None:
