@@ -34,7 +34,8 @@ from controller.walker import BaseState, Walker, WalkerOutput
 from estimation.attitude import AttitudeEstimator
 from estimation.contact_force_model import ContactForceModel
 from estimation.lipm import com_acceleration_from_imu, imu_acceleration_from_specific_force
-from estimation.slip_predictor import FootSlipPredictor, sole_torsion
+from estimation.slip_predictor import FootSlipPredictor
+from estimation.torsion import centre_of_pressure, corner_torsion_radius
 from sim.readings import GroundTruth, SensorReading
 from sim.robot import RobotDescription
 from sim.world import World
@@ -214,6 +215,15 @@ class ClosedLoop:
         # The sole's torsion needs the ankle sensor's moments (the model's wrenches have none).
         self._torsion = s.estimator.torsion_radius > 0.0 and s.estimator.force_source == "ankle"
         self._ankle_height = abs(d.ankle_in_foot[0][2])  # m, the F/T sensor above the sole
+        # torsion_radius_model = "sole_corners": each sample's radius from its centre of
+        # pressure on the sole's corners (relative to the sole centre: the ankle point's
+        # offset in the sole frame added).
+        self._sole_half_size = (
+            (0.5 * d.sole_size[0], 0.5 * d.sole_size[1])
+            if s.estimator.torsion_radius_model == "sole_corners"
+            else None
+        )
+        self._ankle_xy_in_sole = [(a[0], a[1]) for a in d.ankle_in_foot]
         # Section 4.3: F_t and F_N from the floating-base model instead of the ankle sensor.
         self._force_model = (
             ContactForceModel(
@@ -343,11 +353,14 @@ class ClosedLoop:
         for i, p in enumerate(self.predictors):
             w = ankle[i]
             a = r.foot_specific_force_in_foot[i]
-            torsion = 0.0
+            torsion, rho = 0.0, math.nan
             if self._torsion:
-                torsion = sole_torsion(w[0], w[1], w[2], w[3], w[4], w[5], self._ankle_height)
-                if not math.isfinite(torsion):  # an unloaded foot: no centre of pressure
-                    torsion = 0.0
+                px, py = centre_of_pressure(w[0], w[1], w[2], w[3], w[4], self._ankle_height)
+                if math.isfinite(px) and math.isfinite(py):
+                    torsion = w[5] - px * w[1] + py * w[0]  # estimation.torsion.sole_torsion
+                    if self._sole_half_size is not None:
+                        ox, oy = self._ankle_xy_in_sole[i]
+                        rho = corner_torsion_radius(px + ox, py + oy, *self._sole_half_size)
             if self._sole_detector:
                 sole = r.sole_forces_in_foot[i]
                 p.update(
@@ -359,9 +372,10 @@ class ClosedLoop:
                     -float(sole[:, 0].sum()),
                     -float(sole[:, 1].sum()),
                     torsion,
+                    rho,
                 )
             else:
-                p.update(-w[0], -w[1], w[2], a[0], a[1], mz=torsion)
+                p.update(-w[0], -w[1], w[2], a[0], a[1], mz=torsion, rho=rho)
             if self.oracle is None:
                 e = self.estimates[FOOT_NAMES[i]]
                 e.state = p.state

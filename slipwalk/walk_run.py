@@ -496,6 +496,19 @@ def run_walk(
             loop.close()
     log = read_run_log(out / "log")
     metrics = walk_metrics(log, settings, wall_seconds=wall, qp_failures=qp_failures)
+    d = loop.description
+    est = settings.estimator
+    metrics.update(
+        slide_friction_reading(
+            log,
+            foot_masses=d.foot_masses,
+            ankle_in_sole=d.ankle_in_foot,
+            sole_size=d.sole_size,
+            torsion_radius=est.torsion_radius if est.force_source == "ankle" else 0.0,
+            torsion_radius_model=est.torsion_radius_model,
+            slip_speed=settings.metrics.slip_speed,
+        )
+    )
     metrics["interrupted"] = interrupted
     metrics["ticks"] = ticks
     counts["sigma_min_reached"] = float(np.min(log["sigma"])) if len(log["sigma"]) else None
@@ -641,6 +654,88 @@ def friction_use(
         "friction_ratio_single_support_p95": float(np.percentile(ratio, 95)),
         "friction_ratio_single_support_max": float(np.max(ratio)),
         "friction_ratio_single_support_ticks": int(ratio.size),
+    }
+
+
+def slide_friction_reading(
+    log: Mapping[str, npt.NDArray[Any]],
+    *,
+    foot_masses: tuple[float, float],
+    ankle_in_sole: tuple[tuple[float, float, float], tuple[float, float, float]],
+    sole_size: tuple[float, float],
+    torsion_radius: float,
+    torsion_radius_model: str,
+    slip_speed: float,
+    min_normal_force: float = 300.0,
+) -> dict[str, float | int | None]:
+    r"""How well the slip predictor's input reads a floor where it matters: on the ticks at
+    which the only foot in true contact slides faster than ``slip_speed`` (m/s, truth) under
+    more than ``min_normal_force`` (N) before any fall, the friction magnitude the predictor
+    takes from the ankle sensors, :math:`|F_f| / F_N` with :math:`F_f = F_t - m_f \ddot p`
+    (Eq. 5) and, with ``torsion_radius > 0``, the sole's torsion added on its limit surface
+    (:mod:`estimation.torsion`), divided by the floor's true coefficient there; median,
+    quartiles and the number of ticks. A sliding sole is on its limit surface, so 1 is a
+    perfect reading; forces only, a sole that turns as it slides reads below 1.
+    """
+    from estimation.torsion import corner_torsion_radius
+
+    n = len(log["t"])
+    fell = np.flatnonzero(log["fell"])
+    walking = np.arange(n) < (int(fell[0]) if fell.size else n)
+    readings = []
+    for i, (f, other) in enumerate((("left", "right"), ("right", "left"))):
+        fn_true = log[f"{f}.true_normal_force"].astype(np.float64)
+        mu = log[f"{f}.true_mu"].astype(np.float64)
+        sel = (
+            walking
+            & log[f"{f}.true_contact"].astype(bool)
+            & ~log[f"{other}.true_contact"].astype(bool)
+            & (fn_true > min_normal_force)
+            & (log[f"{f}.sliding_speed"].astype(np.float64) > slip_speed)
+            & np.isfinite(mu)
+            & (mu > 0.0)
+        )
+        w = log[f"{f}.wrench"][sel].astype(np.float64)
+        a = log[f"{f}.foot_accel"][sel].astype(np.float64)
+        fz = w[:, 2]
+        ok = fz > 0.0
+        w, a, fz, mu_sel = w[ok], a[ok], fz[ok], mu[sel][ok]
+        # The predictor's input: the force on the foot (the sensor's, negated) less m_f a.
+        ffx = -w[:, 0] - foot_masses[i] * a[:, 0]
+        ffy = -w[:, 1] - foot_masses[i] * a[:, 1]
+        magnitude2 = ffx**2 + ffy**2
+        if torsion_radius > 0.0:
+            h = abs(ankle_in_sole[i][2])
+            px = -(w[:, 4] + h * w[:, 0]) / fz
+            py = (w[:, 3] - h * w[:, 1]) / fz
+            mz = w[:, 5] - px * w[:, 1] + py * w[:, 0]
+            rho = np.full(len(fz), torsion_radius)
+            if torsion_radius_model == "sole_corners":
+                half = (0.5 * sole_size[0], 0.5 * sole_size[1])
+                ox, oy = ankle_in_sole[i][0], ankle_in_sole[i][1]
+                per_sample = np.array(
+                    [
+                        corner_torsion_radius(x + ox, y + oy, *half)
+                        for x, y in zip(px, py, strict=True)
+                    ]
+                )
+                rho = np.maximum(rho, np.nan_to_num(per_sample, nan=torsion_radius))
+            magnitude2 = magnitude2 + (mz / rho) ** 2
+        readings.append(np.sqrt(magnitude2) / fz / mu_sel)
+    reading = np.concatenate(readings)
+    reading = reading[np.isfinite(reading)]
+    if not reading.size:
+        return {
+            "slide_reading_over_mu_median": None,
+            "slide_reading_over_mu_p25": None,
+            "slide_reading_over_mu_p75": None,
+            "slide_reading_ticks": 0,
+        }
+    return {
+        "slide_reading_over_mu_median": float(np.median(reading)),
+        "slide_reading_over_mu_p25": float(np.percentile(reading, 25)),
+        "slide_reading_over_mu_p75": float(np.percentile(reading, 75)),
+        "slide_reading_ticks": int(reading.size),
     }
 
 

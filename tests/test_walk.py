@@ -26,6 +26,7 @@ from slipwalk.walk_run import (
     base_velocity_errors,
     friction_use,
     run_walk,
+    slide_friction_reading,
     slip_reaction_latencies,
 )
 
@@ -439,6 +440,96 @@ def test_friction_use_is_the_lone_foot_ratio_before_the_fall() -> None:
     none = friction_use({**log, "fell": np.ones(n, dtype=bool)})
     assert none["friction_ratio_single_support_ticks"] == 0
     assert none["friction_ratio_single_support_p95"] is None
+
+
+@pytest.mark.parametrize(
+    ("radius", "model"), [(0.0, "fixed"), (0.1, "fixed"), (0.04, "sole_corners")]
+)
+def test_slide_reading_is_what_the_predictor_takes_from_a_slide(radius: float, model: str) -> None:
+    """On scripted sliding ticks of a lone foot (seeded wrenches and foot accelerations, an
+    ankle sensor 0.124 m above a sole centred 1 cm behind it), the reading over the floor's mu
+    is, tick by tick, the Coulomb estimate that the slip predictor itself takes from a one-tick
+    slip of that sample (Step 5, Eq. 58, from a prior above it), divided by mu; ticks in double
+    support, unloaded, not sliding or after the fall are left out."""
+    from estimation.config import EstimatorConfig, FrictionPrior
+    from estimation.slip_predictor import FootSlipPredictor
+    from estimation.torsion import corner_torsion_radius, sole_torsion
+
+    rng = np.random.default_rng(17)
+    n, mu = 40, 0.08
+    masses = (2.0, 2.5)
+    ankle = ((0.01, 0.0, 0.124), (0.01, 0.0, 0.124))
+    sole = (0.24, 0.15)
+    wrench = np.zeros((n, 6))
+    fz = rng.uniform(400.0, 1200.0, n)
+    wrench[:, 0:2] = rng.uniform(-0.06, 0.06, (n, 2)) * fz[:, None]
+    wrench[:, 2] = fz
+    cop = rng.uniform([-0.1, -0.06], [0.1, 0.06], (n, 2)) - [0.01, 0.0]  # from the ankle
+    h = 0.124
+    wrench[:, 3] = cop[:, 1] * fz + h * wrench[:, 1]
+    wrench[:, 4] = -cop[:, 0] * fz - h * wrench[:, 0]
+    wrench[:, 5] = rng.uniform(-8.0, 8.0, n) + cop[:, 0] * wrench[:, 1] - cop[:, 1] * wrench[:, 0]
+    accel = np.zeros((n, 3))
+    accel[:, :2] = rng.uniform(-3.0, 3.0, (n, 2))
+    sliding = np.full(n, 0.1)
+    sliding[3] = 0.0  # sticks
+    contact_left = np.ones(n, dtype=bool)
+    contact_right = np.zeros(n, dtype=bool)
+    contact_right[5] = True  # double support
+    normal = fz.copy()
+    normal[7] = 100.0  # unloaded
+    fell = np.zeros(n, dtype=bool)
+    fell[35:] = True
+    log = {
+        "t": np.arange(n) * 0.001,
+        "fell": fell,
+        "left.true_contact": contact_left,
+        "right.true_contact": contact_right,
+        "right.true_normal_force": np.zeros(n),
+        "right.true_mu": np.full(n, mu),
+        "right.sliding_speed": np.zeros(n),
+        "right.wrench": np.zeros((n, 6)),
+        "right.foot_accel": np.zeros((n, 3)),
+        "left.true_normal_force": normal,
+        "left.true_mu": np.full(n, mu),
+        "left.sliding_speed": sliding,
+        "left.wrench": wrench,
+        "left.foot_accel": accel,
+    }
+    got = slide_friction_reading(
+        log,
+        foot_masses=masses,
+        ankle_in_sole=ankle,
+        sole_size=sole,
+        torsion_radius=radius,
+        torsion_radius_model=model,
+        slip_speed=0.02,
+    )
+    cfg = EstimatorConfig(
+        axes="norm",
+        domain="coefficient",
+        torsion_radius=radius,
+        torsion_radius_model=model,  # type: ignore[arg-type]
+        foot_mass=masses[0],
+        accel_threshold=0.01,
+        detection_time=0.0,
+        contact_settle_time=0.0,
+        coefficient=FrictionPrior(coulomb=5.0, static=5.0, stribeck=0.0, margin=0.02),
+    )
+    expected = []
+    for k in sorted(set(range(35)) - {3, 5, 7}):
+        p = FootSlipPredictor(cfg)
+        w = wrench[k]
+        for _ in range(60):  # settled contact, sticking
+            p.update(0.0, 0.0, w[2], 0.0, 0.0, mz=0.0)
+        torsion = sole_torsion(*w, h)
+        rho = corner_torsion_radius(cop[k, 0] + 0.01, cop[k, 1], 0.12, 0.075)
+        # the detector fires (|a| over its threshold): the slip's friction is F_t - m_f a
+        p.update(-w[0], -w[1], w[2], accel[k, 0], accel[k, 1], mz=torsion, rho=rho)
+        expected.append(p.axes[0].f_c / mu)
+    assert got["slide_reading_ticks"] == len(expected)
+    assert got["slide_reading_over_mu_median"] == pytest.approx(np.median(expected), rel=1e-9)
+    assert got["slide_reading_over_mu_p25"] == pytest.approx(np.percentile(expected, 25), rel=1e-9)
 
 
 def test_the_lone_foot_carries_the_ratio_of_the_com_motion(short_walk) -> None:
