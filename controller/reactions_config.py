@@ -64,13 +64,15 @@ class GovernorConfig:
         gt=0.0,
         le=1.0,
     )
-    attack_on: Literal["flags", "slips", "nothing"] = setting(
+    attack_on: Literal["flags", "slips", "probe_slips", "nothing"] = setting(
         "flags",
         unit="-",
         doc='what lowers the level: "flags" (tends_to_slip or slipping), "slips" (only a '
         "detected slip; a tends-to-slip foot is left to its tightened cone and to the plan "
-        'check, whose limit follows the estimate) or "nothing" (the plan check alone sets the '
-        "speed from the estimate, and a probe that slips does not attack either)",
+        'check, whose limit follows the estimate), "probe_slips" (only a friction probe that '
+        "slipped: the first touch of a worse floor, before its single support; the stance "
+        'feet\'s slips are left to the plan check) or "nothing" (the plan check alone sets '
+        "the speed from the estimate, and a probe that slips does not attack either)",
     )
     trigger_time: float = setting(
         0.02,

@@ -82,8 +82,9 @@ no friction to lose). A foot is *flagged* when its state is ``tends_to_slip`` or
 
 ``attack_on`` chooses which states count as flags: both (``"flags"``), only a detected slip
 (``"slips"``: a tends-to-slip foot is left to its tightened cone and to the plan check), or
-none (``"nothing"``: the plan check alone sets the speed from the estimate, which persists;
-:meth:`SlipGovernor.attack` still acts when called).
+none (``"probe_slips"`` and ``"nothing"``: the plan check alone sets the speed from the
+estimate, which persists; :meth:`SlipGovernor.attack` still acts when called, which the
+reactions do for a friction probe that slipped unless ``"nothing"``).
 
 So a flag signal that alternates faster than ``trigger_time`` does nothing, and one that
 alternates faster than ``release_time`` only ever lowers the level: no chattering. On a floor
@@ -392,9 +393,12 @@ class SlipGovernor:
         self._attack_interval = cfg.attack_interval - _TIME_TOLERANCE
         self._release_time = cfg.release_time - _TIME_TOLERANCE
         self._release_interval = cfg.release_interval - _TIME_TOLERANCE
-        self._ignored: tuple[int, ...] = {"flags": (), "slips": (1,), "nothing": (1, 2)}[
-            cfg.attack_on
-        ]
+        self._ignored: tuple[int, ...] = {
+            "flags": (),
+            "slips": (1,),
+            "probe_slips": (1, 2),
+            "nothing": (1, 2),
+        }[cfg.attack_on]
 
     # ------------------------------------------------------------------------------------------
 

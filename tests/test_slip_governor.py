@@ -690,7 +690,7 @@ def test_plan_check_puts_the_low_friction_shape_on_before_it_slows_down(
 
 @pytest.mark.parametrize(
     ("attack_on", "attacked_by"),
-    [("flags", (TENDS, SLIPPING)), ("slips", (SLIPPING,)), ("nothing", ())],
+    [("flags", (TENDS, SLIPPING)), ("slips", (SLIPPING,)), ("probe_slips", ()), ("nothing", ())],
 )
 def test_attack_on_chooses_which_states_lower_the_level(
     attack_on: str, attacked_by: tuple[int, ...]
