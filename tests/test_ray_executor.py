@@ -141,7 +141,9 @@ def _driver(out: Path, address: str, grid: str, duration_s: float = 1.0) -> subp
 def test_ctrl_c_cancels_the_walks_on_the_cluster(head: str, tmp_path: Path) -> None:
     """Ctrl-C on the driver: exit 130, no walk recorded as done, no walk left running."""
     out = tmp_path / "cut"
-    driver = _driver(out, head, "0.1,0.2", duration_s=5.0)
+    # Walks far longer than the wait below, so that the signal finds them running whatever
+    # the machine's load (with 5 s walks a loaded run once finished them first).
+    driver = _driver(out, head, "0.1,0.2", duration_s=30.0)
     deadline = time.monotonic() + 120.0
     while not _walk_task_pids() and time.monotonic() < deadline:
         time.sleep(0.2)
