@@ -3,17 +3,17 @@ the IMU, measured by the kinematic CoM while a stance foot can be trusted.
 
 Hashlamon et al. 2015, section 4.3.2. Per tick, :meth:`ComBaseEstimator.update`:
 
-1. runs the odometry (:class:`~controller.state_estimator.BaseStateEstimator`): the
+1. runs the odometry (:class:`~slipwalk.controller.state_estimator.BaseStateEstimator`): the
    attitude (section 4.3.1), the kinematics relative to the base, the stance soles' anchors
    (the feet the caller names as slipping excluded) and the base height;
 2. takes the CoM acceleration from the trunk IMU and the joints: the base origin's
-   acceleration by Eq. 23 (:func:`~estimation.lipm.com_acceleration_from_imu` with the lever
-   arm from the base origin to the IMU; the angular acceleration is the finite difference of
+   acceleration by Eq. 23 (:func:`~slipwalk.estimation.lipm.com_acceleration_from_imu` with the
+   lever arm from the base origin to the IMU; the angular acceleration is the finite difference of
    the estimated angular velocity), plus the finite difference of the CoM's velocity
    relative to the base from the kinematics. Eq. 23 alone treats the robot as rigid: on the
    default walk it misses the legs' share, and its x error is then as large as the signal
    (0.28 against 0.30 m/s^2 RMS over 20 ms means; 0.055 with the legs' share);
-3. runs the adaptive Kalman filter (:class:`~estimation.akf.AdaptiveKalmanFilter`, Eqs.
+3. runs the adaptive Kalman filter (:class:`~slipwalk.estimation.akf.AdaptiveKalmanFilter`, Eqs.
    24-38) on the LIPM state model of Eq. 20 per axis (x, y: position, velocity,
    acceleration), its input the jerk of Eq. 21 from that acceleration. Its measurement is
    the kinematic CoM (the odometry's base plus the CoM relative to it, Eq. 39 read the other
@@ -34,7 +34,7 @@ default walk (the legs' angular momentum, which the LIPM has not), and a filter 
 misses the CoM velocity by 0.12-0.20 m/s RMS, with the true acceleration as its input too;
 held to the kinematic CoM it is within 0.006 m/s, under the odometry's 0.008, and unlike the
 odometry it rides through a slide on the IMU. The ZMP filter of the paper stays in
-:class:`~estimation.lipm.ComStateEstimator` for log replays.
+:class:`~slipwalk.estimation.lipm.ComStateEstimator` for log replays.
 """
 
 from __future__ import annotations
@@ -45,15 +45,15 @@ from collections.abc import Collection, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from controller.state_estimator import BaseStateEstimator
-from controller.walker import BaseState
-from estimation.akf import AdaptiveKalmanFilter
-from estimation.lipm import (
+from slipwalk.controller.state_estimator import BaseStateEstimator
+from slipwalk.controller.walker import BaseState
+from slipwalk.estimation.akf import AdaptiveKalmanFilter
+from slipwalk.estimation.lipm import (
     com_acceleration_from_imu,
     imu_acceleration_from_specific_force,
     lipm_matrices,
 )
-from estimation.state_config import ComEstimatorConfig
+from slipwalk.estimation.state_config import ComEstimatorConfig
 
 __all__ = ["ComBaseEstimator"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from slipwalk.config import config_section, setting
+from slipwalk.core.config import config_section, setting
 
 __all__ = ["ControllerConfig", "QpConfig", "TaskGains"]
 

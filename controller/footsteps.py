@@ -39,7 +39,7 @@ L = 1.2 s (jerk 100 m/s^3, nominal 25 m/s^3).
 
 The one deliberate exception is :meth:`FootstepPlan.retarget_current_swing`, which moves the
 landing pose of the step in swing (for a stepping stabilizer); the swing trajectory is then
-re-solved from its current state (:meth:`controller.swing.SwingTrajectory.retarget`).
+re-solved from its current state (:meth:`slipwalk.controller.swing.SwingTrajectory.retarget`).
 
 Every change increments :attr:`FootstepPlan.version`, so that users (the ZMP reference, the
 walk pattern) know when to refresh their caches.
@@ -56,10 +56,10 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import SlipwalkError
+from slipwalk.core.errors import SlipwalkError
 
 if TYPE_CHECKING:
-    from controller.gait_config import GaitConfig
+    from slipwalk.controller.gait_config import GaitConfig
 
 __all__ = [
     "SIDES",
@@ -201,7 +201,7 @@ class PlannedStep:
         t_touchdown: Touch-down time (s), end of the single support.
         zmp_roll: Extra heel-to-toe travel (m) of the single-support ZMP reference on the
             stance sole during the swing, added to the reference's own
-            (:class:`~controller.zmp_reference.ZmpReference`); set by
+            (:class:`~slipwalk.controller.zmp_reference.ZmpReference`); set by
             :meth:`FootstepPlan.reshape_future_steps`.
         zmp_inward: Extra inward shift (m) of that reference, towards the other foot.
     """
@@ -631,7 +631,7 @@ class FootstepPlan:
 
     def foot_at(self, side: Side, t: float) -> Footstep:
         """Pose of a foot at ``t`` when it is on the ground; during its swing, its lift-off
-        pose (use :meth:`swing_at` and :mod:`controller.swing` for the pose in the air)."""
+        pose (use :meth:`swing_at` and :mod:`slipwalk.controller.swing` for the pose in the air)."""
         i = self.step_index_at(t)
         if i >= len(self._steps):
             return self._final_feet[side]
@@ -929,8 +929,8 @@ class FootstepPlan:
         replanning rule: it changes the ZMP reference from this swing's touch-down on, so
         the CoM jerk reacts at once; meant for a stepping stabilizer). Later steps keep their
         poses. Use
-        :meth:`controller.swing.SwingTrajectory.retarget` (``WalkPattern`` does it) to keep the
-        swing foot C2.
+        :meth:`slipwalk.controller.swing.SwingTrajectory.retarget` (``WalkPattern`` does it) to keep
+        the swing foot C2.
 
         Returns:
             The index of the retargeted step.

@@ -7,8 +7,8 @@ Eqs. 53-57). A walker that waits for its stance foot to slip learns the floor at
 in single support, where a slip costs the most. In double support a slip is cheap: the
 other foot holds the robot. :class:`FrictionProbe` uses that phase. Once the foot that has
 just landed carries a settled load, it asks the QP for an internal force pair between the two
-feet (:func:`controller.wbc.internal_force_pair`: zero net force and moment, so the CoM does
-not feel it) that raises the new foot's tangential ratio :math:`|F_t|/F_N` smoothly to
+feet (:func:`slipwalk.controller.wbc.internal_force_pair`: zero net force and moment, so the CoM
+does not feel it) that raises the new foot's tangential ratio :math:`|F_t|/F_N` smoothly to
 ``ratio``, what a single support of the gait needs, holds it for ``hold_time`` and releases
 it. The same pair moves the new foot's centre of pressure ``cop_shift`` forward (and the
 other foot's back), so that the probe leans on the part of the sole farthest from the ground
@@ -37,8 +37,8 @@ from typing import Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from controller.reactions_config import ProbeConfig
-from controller.robot_model import FOOT_NAMES
+from slipwalk.controller.reactions_config import ProbeConfig
+from slipwalk.controller.robot_model import FOOT_NAMES
 
 __all__ = ["FrictionProbe", "ProbeOutcome", "ProbeRecord"]
 

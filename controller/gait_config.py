@@ -6,8 +6,8 @@ model of the CoM (Kajita et al. 2003, "Biped walking pattern generation by using
 control of zero-moment point", ICRA 2003, Sec. II-III) and the weights of its preview
 controller, and the control period.
 
-Geometry of a step (see :func:`controller.footsteps.FootstepPlan.from_gait`): a *walking path
-frame* (the midpoint between the feet, x forward) advances at every step by
+Geometry of a step (see :func:`slipwalk.controller.footsteps.FootstepPlan.from_gait`): a *walking
+path frame* (the midpoint between the feet, x forward) advances at every step by
 ``step_length`` along its own x axis. Lateral motion and turning are taken in pairs so that
 the feet never come closer than ``step_width``: the foot on the side of the motion (the
 *leading* foot: the left one for ``lateral_step > 0`` or ``step_yaw > 0``) moves the path by
@@ -24,7 +24,7 @@ double to the single support duration: ``ratio / (1 - ratio)`` here.)
 Units: SI (m, s, rad). Frames: the world frame has z up and the ground at z = 0.
 
 The robot's sole size is not part of the gait: it comes from the robot and is given to
-:class:`controller.walk_pattern.WalkPattern` directly.
+:class:`slipwalk.controller.walk_pattern.WalkPattern` directly.
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
-from slipwalk.config import config_section, load_config, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, load_config, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = [
     "FinalStep",
@@ -148,7 +148,7 @@ class GaitConfig:
         1.2,
         unit="s",
         doc="plan edits (slower, shorter steps...) never change the ZMP reference of the next "
-        "this-many seconds (controller.footsteps, replanning rule)",
+        "this-many seconds (slipwalk.controller.footsteps, replanning rule)",
         ge=0.0,
     )
     swing_height: float = setting(
@@ -282,7 +282,7 @@ def load_gait_config(path: str | Path, overrides: Sequence[str] = ()) -> GaitCon
     """Read the ``[gait]`` table of a TOML file, with ``gait.key=value`` overrides.
 
     Raises:
-        slipwalk.errors.ConfigError: unknown key, wrong type, out-of-range value.
-        slipwalk.errors.InputFileError: the file is missing.
+        slipwalk.core.errors.ConfigError: unknown key, wrong type, out-of-range value.
+        slipwalk.core.errors.InputFileError: the file is missing.
     """
     return load_config(GaitFile, path, tuple(overrides)).gait

@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import Footstep, other_side
-from controller.gait_config import GaitConfig
-from controller.walk_pattern import WalkPattern
-from slipwalk.errors import InputFileError, SlipwalkError
+from slipwalk.controller.footsteps import Footstep, other_side
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.walk_pattern import WalkPattern
+from slipwalk.core.errors import InputFileError, SlipwalkError
 
 __all__ = ["PlacoComparison", "PlacoCrossCheckError", "compare_with_placo"]
 

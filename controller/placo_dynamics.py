@@ -1,8 +1,9 @@
-r"""Cross-check of the whole-body QP (:mod:`controller.wbc`) against placo's DynamicsSolver.
+r"""Cross-check of the whole-body QP (:mod:`slipwalk.controller.wbc`) against placo's
+DynamicsSolver.
 
 :class:`PlacoDynamics` sets up placo 0.10.2's ``DynamicsSolver`` on the same URDF, the same
 state (q, v), the same contacts and the same task accelerations as a
-:class:`~controller.wbc.WholeBodyQP` solve, and :func:`compare_dynamics_with_placo` solves
+:class:`~slipwalk.controller.wbc.WholeBodyQP` solve, and :func:`compare_dynamics_with_placo` solves
 both and reports the differences of torques, contact wrenches and accelerations, and the
 solve times. It is a helper for ``slipwalk bench``, not a test dependency.
 
@@ -80,17 +81,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.config import ControllerConfig
-from controller.robot_model import FOOT_NAMES, RobotModel
-from controller.task_laws import (
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.task_laws import (
     feet_mean_yaw,
     posture_acceleration,
     swing_acceleration,
     trunk_acceleration,
 )
-from controller.walk_pattern import PatternSample
-from controller.wbc import QpResult, QpTasks, WholeBodyQP
-from slipwalk.errors import InputFileError, SlipwalkError
+from slipwalk.controller.walk_pattern import PatternSample
+from slipwalk.controller.wbc import QpResult, QpTasks, WholeBodyQP
+from slipwalk.core.errors import InputFileError, SlipwalkError
 
 __all__ = [
     "DynamicsComparison",
@@ -133,7 +134,7 @@ def reference_tasks(
     The CoM acceleration is given (the walker's DCM command of that tick); the others follow
     the walker's laws with the gains of ``config``: trunk level and facing the feet's mean
     yaw, swing feet by PD around the pattern's target with its feed-forward, joints by PD
-    towards ``standing_joint_positions`` (:mod:`controller.task_laws`, as the walker).
+    towards ``standing_joint_positions`` (:mod:`slipwalk.controller.task_laws`, as the walker).
 
     Args:
         model: The robot model, updated at the state to compare.
@@ -194,7 +195,8 @@ class PlacoDynamicsResult:
 
 
 class PlacoDynamics:
-    """placo's DynamicsSolver set up like :class:`~controller.wbc.WholeBodyQP` for one robot.
+    """placo's DynamicsSolver set up like :class:`~slipwalk.controller.wbc.WholeBodyQP` for one
+    robot.
 
     See the module docstring for the mapping of tasks and contacts and where it differs.
 

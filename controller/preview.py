@@ -86,7 +86,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 
-from slipwalk.errors import SlipwalkError
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = ["ComState", "PreviewController", "PreviewError", "PreviewGains", "cart_table_matrices"]
 

@@ -9,13 +9,13 @@ the same walker, the baseline.
 1. **Friction-cone tightening.** Each foot's coefficient in the QP is the predictor's
    sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}` (Eqs. 57, 61), the
    paper's band in which the foot never slips, with the margin capped at
-   :math:`(1-\rho)\hat\mu_c` (see :class:`~controller.reactions_config.TighteningConfig`);
+   :math:`(1-\rho)\hat\mu_c` (see :class:`~slipwalk.controller.reactions_config.TighteningConfig`);
    never above the nominal value, never below the floor.
 2. **Slowing the steps.** The stance feet's states feed the
-   :class:`~controller.slip_governor.SlipGovernor` (attack on flags, release with
+   :class:`~slipwalk.controller.slip_governor.SlipGovernor` (attack on flags, release with
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
    estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the lowest
-   estimate moves, the :class:`~controller.slip_governor.PlanCheck` caps the level so that
+   estimate moves, the :class:`~slipwalk.controller.slip_governor.PlanCheck` caps the level so that
    the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus
    a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump
    of the CoM (preview control).
@@ -38,12 +38,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.friction_probe import FrictionProbe
-from controller.preview import ComState
-from controller.reactions_config import ReactionsConfig
-from controller.robot_model import FOOT_NAMES
-from controller.slip_governor import GovernorError, PlanCheck, SlipGovernor
-from controller.walk_pattern import WalkPattern
+from slipwalk.controller.friction_probe import FrictionProbe
+from slipwalk.controller.preview import ComState
+from slipwalk.controller.reactions_config import ReactionsConfig
+from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.controller.slip_governor import GovernorError, PlanCheck, SlipGovernor
+from slipwalk.controller.walk_pattern import WalkPattern
 
 __all__ = ["FootEstimate", "SlipReactions"]
 

@@ -1,11 +1,11 @@
 r"""Configuration of the reactions to slip (section ``[reactions]``).
 
 :class:`ReactionsConfig` gathers what the walker does with the slip predictor's output
-(:mod:`estimation.slip_predictor`): ``[reactions.governor]`` (:class:`GovernorConfig`) slows
-the gait down while a stance foot is flagged and speeds it back up, with hysteresis, once the
+(:mod:`slipwalk.estimation.slip_predictor`): ``[reactions.governor]`` (:class:`GovernorConfig`)
+slows the gait down while a stance foot is flagged and speeds it back up, with hysteresis, once the
 flags stop; ``[reactions.plan_check]`` (:class:`PlanCheckConfig`) checks the friction a plan
 needs against the estimated coefficient before the plan is executed. Both are implemented in
-:mod:`controller.slip_governor`, whose docstring gives the maths.
+:mod:`slipwalk.controller.slip_governor`, whose docstring gives the maths.
 
 The slow-down level :math:`\sigma \in [\sigma_{min}, 1]` (1: the nominal gait) maps to the
 gait as
@@ -28,8 +28,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
-from slipwalk.config import config_section, load_config, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, load_config, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = [
     "GovernorConfig",
@@ -179,7 +179,7 @@ class PlanCheckConfig:
 
     Required friction of a plan: the peak of :math:`|\\ddot c_{xy}| / g` of the preview
     controller's CoM simulated forward over the plan's ZMP reference (see
-    :mod:`controller.slip_governor`). A plan passes if that peak is at most
+    :mod:`slipwalk.controller.slip_governor`). A plan passes if that peak is at most
     ``mu_estimate - margin``.
     """
 
@@ -281,7 +281,7 @@ class SlipReactionConfig:
 @config_section
 class ProbeConfig:
     r"""The friction probe: ask a new foot's floor, in double support, for what the coming
-    single support needs (:mod:`controller.friction_probe`).
+    single support needs (:mod:`slipwalk.controller.friction_probe`).
 
     While both feet are down, an internal force pair (zero net force and moment, so the CoM
     does not feel it) takes the foot that has just landed to a tangential ratio
@@ -406,7 +406,7 @@ def load_reactions_config(path: str | Path, overrides: Sequence[str] = ()) -> Re
     """Read the ``[reactions]`` table of a TOML file, with ``reactions.key=value`` overrides.
 
     Raises:
-        slipwalk.errors.ConfigError: unknown key, wrong type, out-of-range value.
-        slipwalk.errors.InputFileError: the file is missing.
+        slipwalk.core.errors.ConfigError: unknown key, wrong type, out-of-range value.
+        slipwalk.core.errors.InputFileError: the file is missing.
     """
     return load_config(ReactionsFile, path, tuple(overrides)).reactions

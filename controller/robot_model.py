@@ -21,7 +21,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from slipwalk.errors import InputFileError, UserError
+from slipwalk.core.errors import InputFileError, UserError
 
 __all__ = ["FOOT_NAMES", "FrameTerms", "RobotModel", "sole_corners"]
 

@@ -1,8 +1,8 @@
 r"""Slip-aware slow-down of the walk: a governor with hysteresis and a friction check of plans.
 
-The slip predictor (:mod:`estimation.slip_predictor`, Hashlamon et al. 2015, Eqs.
+The slip predictor (:mod:`slipwalk.estimation.slip_predictor`, Hashlamon et al. 2015, Eqs.
 51-62) gives every tick, for each foot, a state in {0 ``no_slip``, 1 ``tends_to_slip``, 2
-``slipping``} (:class:`estimation.friction_estimator.SlipState`) and an estimate of the
+``slipping``} (:class:`slipwalk.estimation.friction_estimator.SlipState`) and an estimate of the
 friction coefficient. This module turns them into a slower gait.
 
 Slow-down level
@@ -20,8 +20,8 @@ the single support :math:`T_{ss}` (s) longer, every step vector (forward, latera
 displacement relative to the neutral placement, :meth:`FootstepPlan.step_vector`) scaled by
 :math:`\lambda` (shorter steps), the double-support share :math:`r` of a step larger. The
 nominal :math:`T_{ss,0}` and :math:`r_0` are those of the plan when the governor is built,
-:math:`a, b, r_{max}` come from :class:`controller.reactions_config.GovernorConfig`. The mean
-speed is :math:`\lambda L_0 (1 - r) / T_{ss}`: 12 % of nominal at :math:`\sigma = 0.4` with
+:math:`a, b, r_{max}` come from :class:`slipwalk.controller.reactions_config.GovernorConfig`. The
+mean speed is :math:`\lambda L_0 (1 - r) / T_{ss}`: 12 % of nominal at :math:`\sigma = 0.4` with
 the defaults.
 
 Why it lowers the friction a step needs: under the LIPM the horizontal ground reaction is
@@ -37,7 +37,7 @@ set, the governor has a second gait at every level, its *low-friction shape*: th
 single-support ZMP reference rolls :math:`\lambda(\sigma)` ``zmp_roll`` from heel to toe
 during the swing (the CoM moves forward a step length, and a ZMP that follows it keeps
 :math:`|c_x - p_x|` small) and sits ``zmp_inward`` nearer the other foot (less lateral sway);
-see :attr:`~controller.footsteps.PlannedStep.zmp_roll`. On the brisk gait at full speed the
+see :attr:`~slipwalk.controller.footsteps.PlannedStep.zmp_roll`. On the brisk gait at full speed the
 shape with a 0.14 m roll and 4 cm inward halves the planned :math:`\max |\ddot c|/g`
 (0.174 to 0.084, at no cost in speed): the plan check tries it before any slow-down
 (:meth:`SlipGovernor.set_shape`). The shape leaves less of the sole to the balance feedback,
@@ -46,10 +46,10 @@ so it is taken off again once the nominal shape passes with ``raise_margin`` to 
 Edits of the plan
 -----------------
 A change of :math:`\sigma` is applied at once to the
-:class:`~controller.footsteps.FootstepPlan` through its replanning methods
-(:meth:`~controller.footsteps.FootstepPlan.scale_future_step_lengths`, then
-:meth:`~controller.footsteps.FootstepPlan.retime_future_steps`), which never touch a step that
-lifts off before ``t_now + L`` (the plan's ``replan_lead_time``): the ZMP reference of the
+:class:`~slipwalk.controller.footsteps.FootstepPlan` through its replanning methods
+(:meth:`~slipwalk.controller.footsteps.FootstepPlan.scale_future_step_lengths`, then
+:meth:`~slipwalk.controller.footsteps.FootstepPlan.retime_future_steps`), which never touch a step
+that lifts off before ``t_now + L`` (the plan's ``replan_lead_time``): the ZMP reference of the
 next L seconds is unchanged and the CoM, the state of the preview controller (a triple
 integrator of the jerk), stays C2; only its jerk answers the new future, with
 :math:`|\Delta u_k| \le \sum_{j > L/T} |G_d(j)| \max_j |\Delta p^{ref}_{k+j}|`.
@@ -118,8 +118,8 @@ reference, ticks :math:`k_0 \dots k_0 + H/T`, and :math:`\| \ddot c_{xy} \|` is 
 horizontal norm. The closed loop is linear and time-invariant, so the simulation is evaluated
 as a free response plus FFT convolutions of the reference with the loop's impulse responses
 (:class:`FrictionDemand`), equal to the tick-by-tick
-:meth:`~controller.preview.PreviewController.step` (``method="direct"``) to ~3e-12 m/s^2 and
-~20x faster: about 2 ms for a 5 s horizon (ZMP reference sampling 0.8 ms, convolutions
+:meth:`~slipwalk.controller.preview.PreviewController.step` (``method="direct"``) to ~3e-12 m/s^2
+and ~20x faster: about 2 ms for a 5 s horizon (ZMP reference sampling 0.8 ms, convolutions
 1.2 ms) against 50 ms; a candidate plan adds 0.3 ms (copy and edit). That is cheap at each
 replan (once a step, at a change of :math:`\sigma` or of the estimate), not every tick: a
 check that lowers :math:`\sigma` from 1 to 0.4 evaluates 7 plans, ~15 ms (up to 40 ms measured
@@ -161,12 +161,12 @@ import numpy as np
 import numpy.typing as npt
 import scipy.signal
 
-from controller.footsteps import FootstepPlan, Side
-from controller.preview import ComState, PreviewController, PreviewGains
-from controller.reactions_config import GovernorConfig, PlanCheckConfig
-from controller.walk_pattern import WalkPattern
-from controller.zmp_reference import ZmpReference
-from slipwalk.errors import SlipwalkError
+from slipwalk.controller.footsteps import FootstepPlan, Side
+from slipwalk.controller.preview import ComState, PreviewController, PreviewGains
+from slipwalk.controller.reactions_config import GovernorConfig, PlanCheckConfig
+from slipwalk.controller.walk_pattern import WalkPattern
+from slipwalk.controller.zmp_reference import ZmpReference
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = [
     "ChangeCause",
@@ -220,7 +220,7 @@ class GaitScale:
         double_support_ratio: :math:`r(\\sigma)`, share of a step in double support (1).
         step_length_factor: :math:`\\lambda(\\sigma)`, factor of the nominal step vectors (1).
         zmp_roll: Extra heel-to-toe travel (m) of the single-support ZMP reference
-            (:attr:`~controller.footsteps.PlannedStep.zmp_roll`); 0 in the nominal shape.
+            (:attr:`~slipwalk.controller.footsteps.PlannedStep.zmp_roll`); 0 in the nominal shape.
         zmp_inward: Extra inward shift (m) of that reference; 0 in the nominal shape.
     """
 
@@ -343,8 +343,8 @@ class SlipGovernor:
 
     See the module docstring for the rules. Per tick call :meth:`update` with the slip state
     of each stance foot; the plan is edited in the same call when the level changes, and the
-    :class:`~controller.walk_pattern.WalkPattern` that owns the plan picks the edit up at its
-    next update (which then rebuilds its ZMP table, ~0.1 ms).
+    :class:`~slipwalk.controller.walk_pattern.WalkPattern` that owns the plan picks the edit up at
+    its next update (which then rebuilds its ZMP table, ~0.1 ms).
 
     Cost: ~0.4 us per :meth:`update` without an edit (Python floats, no allocation); an edit
     (at most one per ``attack_interval`` or ``release_interval``) ~0.2 ms for a 30-step plan.
@@ -480,7 +480,7 @@ class SlipGovernor:
         Args:
             t: Current time (s), non-decreasing from call to call (one call per tick).
             stance_states: For each foot *in stance* (``"left"``, ``"right"``), its state
-                (:class:`~estimation.friction_estimator.SlipState` or int: 0 ``no_slip``, 1
+                (:class:`~slipwalk.estimation.friction_estimator.SlipState` or int: 0 ``no_slip``, 1
                 ``tends_to_slip``, 2 ``slipping``). A foot left out is not in stance: its
                 flagged run, if any, ends.
 
@@ -769,7 +769,7 @@ class PreviewStart:
     def of_controller(cls, controller: PreviewController, tick: int) -> PreviewStart:
         """The current state of ``controller``, taken to be at ``tick``. A controller that has
         not stepped since its reset (``state.tick == 0``) is taken to start its integral at its
-        first step, as :class:`~controller.walk_pattern.WalkPattern` builds it."""
+        first step, as :class:`~slipwalk.controller.walk_pattern.WalkPattern` builds it."""
         state = controller.state
         integral = None if state.tick == 0 else controller.error_integral
         return cls(tick, state.copy(), integral)

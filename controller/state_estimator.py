@@ -3,7 +3,7 @@ r"""Base state from the robot's own sensors: IMU attitude and leg odometry.
 Per tick, :meth:`BaseStateEstimator.update`:
 
 1. **Attitude** (paper, section 4.3.1): the trunk IMU's rate gyro and accelerometer feed
-   :class:`~estimation.attitude.AttitudeEstimator` (a Kalman filter for the gravity
+   :class:`~slipwalk.estimation.attitude.AttitudeEstimator` (a Kalman filter for the gravity
    direction, then an EKF on the quaternion); the base attitude follows from the IMU's fixed
    mounting (Eq. 14). Roll and pitch are observed through gravity; yaw is the integrated gyro,
    offset by the known initial heading.
@@ -41,7 +41,7 @@ the estimate with it.
 
 With ``track_com``, the same kinematics also give the CoM relative to the base
 (:attr:`BaseStateEstimator.com_from_base_in_world` and its velocity), which the paper's CoM
-filter needs for Eqs. 23 and 39-40 (:mod:`controller.com_base_estimator`).
+filter needs for Eqs. 23 and 39-40 (:mod:`slipwalk.controller.com_base_estimator`).
 """
 
 from __future__ import annotations
@@ -53,9 +53,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from controller.robot_model import FOOT_NAMES, RobotModel
-from controller.walker import BaseState
-from estimation.attitude import AttitudeEstimator
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.walker import BaseState
+from slipwalk.estimation.attitude import AttitudeEstimator
 
 __all__ = ["BaseStateEstimator", "HoldLastValid"]
 

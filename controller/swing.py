@@ -1,7 +1,7 @@
 r"""Swing-foot trajectory: from the lift-off pose to the landing pose during single support.
 
 World frame, z up, ground at ``ground_height``; the foot pose is that of the sole centre
-(:class:`controller.footsteps.Footstep`), with roll = pitch = 0 throughout (the sole stays
+(:class:`slipwalk.controller.footsteps.Footstep`), with roll = pitch = 0 throughout (the sole stays
 parallel to the ground and lands flat).
 
 Horizontal position and yaw: a quintic polynomial per coordinate, from position, velocity and
@@ -41,8 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import Footstep, Side, wrap_angle
-from slipwalk.errors import SlipwalkError
+from slipwalk.controller.footsteps import Footstep, Side, wrap_angle
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = ["SwingError", "SwingSample", "SwingTrajectory", "quintic_coefficients"]
 

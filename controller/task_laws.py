@@ -13,9 +13,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from controller.config import TaskGains
-from controller.robot_model import FrameTerms
-from controller.walk_pattern import FootTarget
+from slipwalk.controller.config import TaskGains
+from slipwalk.controller.robot_model import FrameTerms
+from slipwalk.controller.walk_pattern import FootTarget
 
 __all__ = [
     "feet_mean_yaw",

@@ -1,10 +1,10 @@
 r"""The walking pattern: footsteps, ZMP reference, preview-controlled CoM and swing feet.
 
-:class:`WalkPattern` glues :class:`~controller.footsteps.FootstepPlan`,
-:class:`~controller.zmp_reference.ZmpReference`,
-:class:`~controller.preview.PreviewController` (Kajita et al. 2003) and
-:class:`~controller.swing.SwingTrajectory` into the references an inverse-dynamics QP needs at
-every control tick: :meth:`WalkPattern.update` returns a :class:`PatternSample` with the
+:class:`WalkPattern` glues :class:`~slipwalk.controller.footsteps.FootstepPlan`,
+:class:`~slipwalk.controller.zmp_reference.ZmpReference`,
+:class:`~slipwalk.controller.preview.PreviewController` (Kajita et al. 2003) and
+:class:`~slipwalk.controller.swing.SwingTrajectory` into the references an inverse-dynamics QP needs
+at every control tick: :meth:`WalkPattern.update` returns a :class:`PatternSample` with the
 phase, the CoM position/velocity/acceleration (world, constant height z_c), the ZMP
 reference and the cart-table ZMP, and a target per foot (pose, velocity, acceleration and
 whether it is on the ground).
@@ -23,8 +23,8 @@ across any replan; only its jerk reacts to the new future reference.
 
 Feedback: the pattern is open loop by default (the CoM reference is the model state).
 :meth:`WalkPattern.reanchor` pulls that state towards a measured CoM state (see
-:meth:`controller.preview.PreviewController.reanchor`: a share ``gain`` of the difference per
-call, with a bumpless shift of the error integral so that the jerk does not jump); called
+:meth:`slipwalk.controller.preview.PreviewController.reanchor`: a share ``gain`` of the difference
+per call, with a bumpless shift of the error integral so that the jerk does not jump); called
 every tick with a small gain it acts as an observer-like correction, continuous to within
 ``gain`` times the tracking error per tick.
 
@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import (
+from slipwalk.controller.footsteps import (
     SIDES,
     Footstep,
     FootstepPlan,
@@ -51,11 +51,11 @@ from controller.footsteps import (
     other_side,
     support_polygon_in_world,
 )
-from controller.gait_config import GaitConfig
-from controller.preview import ComState, PreviewController, PreviewGains
-from controller.swing import SwingSample, SwingTrajectory
-from controller.zmp_reference import ZmpReference
-from slipwalk.errors import SlipwalkError
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.preview import ComState, PreviewController, PreviewGains
+from slipwalk.controller.swing import SwingSample, SwingTrajectory
+from slipwalk.controller.zmp_reference import ZmpReference
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = ["FootTarget", "PatternSample", "WalkPattern", "WalkPatternError"]
 
@@ -602,7 +602,7 @@ class WalkPattern:
 
     def reanchor(self, measured: ComState, *, gain: float = 1.0, bumpless: bool = True) -> None:
         """Pull the CoM reference towards a measured CoM state: see
-        :meth:`controller.preview.PreviewController.reanchor`. The sample is refreshed."""
+        :meth:`slipwalk.controller.preview.PreviewController.reanchor`. The sample is refreshed."""
         self._controller.reanchor(measured, gain=gain, bumpless=bumpless)
         self._fill(self._tick)
 

@@ -3,7 +3,7 @@ r"""The 1 kHz walking controller: walking pattern -> task accelerations -> whole
 Per tick, :meth:`Walker.step`:
 
 1. updates the rigid-body model at the estimated state (q, v);
-2. advances the :class:`~controller.walk_pattern.WalkPattern` (footsteps, Kajita preview
+2. advances the :class:`~slipwalk.controller.walk_pattern.WalkPattern` (footsteps, Kajita preview
    control of the ZMP, swing trajectories);
 3. decides which feet are in contact: a foot is a stance foot of the QP when the plan has it
    on the ground *and* its ankle sensor is loaded (``contact_force``), or when it has been
@@ -37,19 +37,19 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from controller.config import ControllerConfig
-from controller.footsteps import Footstep
-from controller.gait_config import GaitConfig
-from controller.reactions import FootEstimate, SlipReactions
-from controller.robot_model import FOOT_NAMES, RobotModel
-from controller.task_laws import (
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.footsteps import Footstep
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.reactions import FootEstimate, SlipReactions
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.task_laws import (
     feet_mean_yaw,
     posture_acceleration,
     swing_acceleration,
     trunk_acceleration,
 )
-from controller.walk_pattern import PatternSample, WalkPattern
-from controller.wbc import QpResult, QpTasks, WholeBodyQP
+from slipwalk.controller.walk_pattern import PatternSample, WalkPattern
+from slipwalk.controller.wbc import QpResult, QpTasks, WholeBodyQP
 
 __all__ = ["BaseState", "Walker", "WalkerOutput", "WalkerReading"]
 
@@ -57,7 +57,8 @@ FloatArray = npt.NDArray[np.float64]
 
 
 class WalkerReading(Protocol):
-    """What the walker reads of the sensors (a subset of ``sim.readings.SensorReading``)."""
+    """What the walker reads of the sensors (a subset of
+    ``slipwalk.sim.readings.SensorReading``)."""
 
     @property
     def time(self) -> float: ...
@@ -100,7 +101,7 @@ class WalkerOutput:
         zmp_measured_in_world: ZMP from the ankle sensors (x, y) (m); NaN when unloaded.
         mu: Friction coefficient used for each foot.
         internal_force: The internal pair asked of the QP: (foot, force in N, couple in
-            N m), or None (:mod:`controller.friction_probe`).
+            N m), or None (:mod:`slipwalk.controller.friction_probe`).
     """
 
     torques: FloatArray
@@ -235,7 +236,7 @@ class Walker:
             mu: Friction coefficient per foot for the QP (default: the gait's nominal).
             estimates: The slip predictor's view of each foot; with :attr:`reactions` set,
                 the reactions choose the coefficients (``mu`` is then ignored) and may edit
-                the plan (:mod:`controller.reactions`).
+                the plan (:mod:`slipwalk.controller.reactions`).
         """
         m, cfg = self.model, self.config
         t0 = time.perf_counter()

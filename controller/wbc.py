@@ -64,8 +64,8 @@ import numpy.typing as npt
 import proxsuite
 from scipy.linalg import lapack
 
-from controller.config import ControllerConfig
-from controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
 
 __all__ = ["QpResult", "QpTasks", "WholeBodyQP", "friction_cone_rows", "internal_force_pair"]
 
@@ -271,7 +271,7 @@ class _Structure:
 
 
 class WholeBodyQP:
-    """The inverse-dynamics QP of :mod:`controller.wbc` for one robot."""
+    """The inverse-dynamics QP of :mod:`slipwalk.controller.wbc` for one robot."""
 
     def __init__(self, model: RobotModel, config: ControllerConfig) -> None:
         self.model = model

@@ -10,8 +10,9 @@ support polygon. Here, in the world frame (m):
   at constant speed, from ``forward - roll/2`` at lift-off to ``forward + roll/2`` at
   touch-down (heel to toe): the CoM moves forward during the swing, and a ZMP that follows it
   asks for less forward acceleration :math:`\ddot c_x = \omega^2 (c_x - p_x)`; each planned
-  step may add its own roll and inward shift (:attr:`~controller.footsteps.PlannedStep.zmp_roll`,
-  ``zmp_inward``: the slip governor's low-friction shape);
+  step may add its own roll and inward shift
+  (:attr:`~slipwalk.controller.footsteps.PlannedStep.zmp_roll`, ``zmp_inward``: the slip governor's
+  low-friction shape);
 * in the double support before step ``i`` it moves from the previous single-support point
   (for step 0: the midpoint of the initial feet) to the one of step ``i``, linearly or with
   the C1 shape :math:`3 s^2 - 2 s^3` (``transition = "smooth"``), :math:`s` the phase
@@ -29,8 +30,8 @@ support polygon. Here, in the world frame (m):
 
 The reference is a list of segments (start time, end time, start point, end point). Sampled
 on the control grid :math:`t_k = k \, dt` it is cached as one table, rebuilt when the plan
-changes (:attr:`controller.footsteps.FootstepPlan.version`) from the current tick on, so that
-the per-tick preview window :math:`p^{ref}(k), \dots, p^{ref}(k + N_L)` is a slice of that
+changes (:attr:`slipwalk.controller.footsteps.FootstepPlan.version`) from the current tick on, so
+that the per-tick preview window :math:`p^{ref}(k), \dots, p^{ref}(k + N_L)` is a slice of that
 table: no evaluation at all. The table is a preallocated buffer of N_L + 1 + 1000 ticks that
 slides forward (about 0.1 ms every second of walking, and once per plan change). Off the
 grid, :meth:`ZmpReference.sample` evaluates the segments directly (vectorized, O(N log S));
@@ -45,8 +46,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import Footstep, FootstepPlan
-from slipwalk.errors import SlipwalkError
+from slipwalk.controller.footsteps import Footstep, FootstepPlan
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = ["ZmpReference", "ZmpReferenceError", "zmp_point_of_foot"]
 
@@ -76,7 +77,7 @@ def _midpoint_point(left: Footstep, right: Footstep, forward: float) -> tuple[fl
 
 
 class ZmpReference:
-    """Piecewise ZMP reference of a :class:`~controller.footsteps.FootstepPlan`.
+    """Piecewise ZMP reference of a :class:`~slipwalk.controller.footsteps.FootstepPlan`.
 
     Args:
         plan: The plan; the reference follows its changes.

@@ -67,7 +67,7 @@ import struct
 import numpy as np
 import numpy.typing as npt
 
-from estimation.state_config import AttitudeConfig
+from slipwalk.estimation.state_config import AttitudeConfig
 
 __all__ = [
     "AttitudeEstimator",

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from slipwalk.config import config_section, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = ["EstimatorConfig", "FrictionPrior", "LogColumns", "LogConfig"]
 
@@ -183,8 +183,8 @@ class EstimatorConfig:
         doc='extension, with torsion_radius > 0: "fixed" takes rho = torsion_radius; '
         '"sole_corners" takes each sample\'s rho from its centre of pressure, the load-weighted '
         "distance of the sole's four corners loaded bilinearly "
-        "(estimation.torsion.corner_torsion_radius; the walker gives it from its sole size), "
-        "floored at torsion_radius",
+        "(slipwalk.estimation.torsion.corner_torsion_radius; the walker gives it from its "
+        "sole size), floored at torsion_radius",
     )
     static_reset_on_slip: bool = setting(
         False,

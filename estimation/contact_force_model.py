@@ -15,7 +15,7 @@ in world axes acting on the base through rigid legs, :math:`J^T = [A_b^T \cdots 
 support.
 
 :class:`ContactForceModel` evaluates Eq. 13 through the filtered dynamic model of section
-4.3.3 (:mod:`estimation.filtered_dynamics`), so no acceleration is differentiated. It takes
+4.3.3 (:mod:`slipwalk.estimation.filtered_dynamics`), so no acceleration is differentiated. It takes
 **all** generalized velocities by parts (the paper takes the joint velocities and measures
 the base accelerations): :math:`\xi = A_b H_F`, :math:`w = v`, and the measured term is
 :math:`A_b b_1`. This needs the base velocity, which Eq. 13 needs anyway through
@@ -50,7 +50,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from estimation.filtered_dynamics import FilteredDynamicsForce
+from slipwalk.estimation.filtered_dynamics import FilteredDynamicsForce
 
 __all__ = ["ContactForceModel"]
 

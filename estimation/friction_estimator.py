@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from estimation.config import FrictionPrior
+from slipwalk.estimation.config import FrictionPrior
 
 __all__ = ["AxisFrictionEstimator", "SlipState", "classify"]
 

@@ -46,8 +46,8 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from estimation.akf import AdaptiveKalmanFilter
-from estimation.state_config import ComEstimatorConfig
+from slipwalk.estimation.akf import AdaptiveKalmanFilter
+from slipwalk.estimation.state_config import ComEstimatorConfig
 
 __all__ = [
     "ComStateEstimator",
@@ -345,7 +345,7 @@ def zmp_from_contacts(
 class ComStateEstimator:
     r"""CoM position, velocity and acceleration from the ZMP and the IMU (Eqs. 20-38).
 
-    An :class:`~estimation.akf.AdaptiveKalmanFilter` on the model of :func:`lipm_matrices`
+    An :class:`~slipwalk.estimation.akf.AdaptiveKalmanFilter` on the model of :func:`lipm_matrices`
     (x and y), fed with the jerk of Eq. 21 computed from successive CoM accelerations and
     corrected by the measured ZMP.
 
@@ -369,7 +369,7 @@ class ComStateEstimator:
 
     Attributes:
         model: The :class:`LipmModel`.
-        filter: The underlying :class:`~estimation.akf.AdaptiveKalmanFilter`.
+        filter: The underlying :class:`~slipwalk.estimation.akf.AdaptiveKalmanFilter`.
         initialized: Whether a valid sample has initialized the state.
     """
 

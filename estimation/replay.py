@@ -2,8 +2,8 @@
 
 :func:`read_log` reads a CSV with a header row, or a headerless one whose columns are named in
 order (``_`` skips a column), maps it onto the estimator's inputs and units
-(:class:`~estimation.config.LogConfig`), and reports any unreadable cell with its file, line
-and column. Empty cells and ``nan`` are kept as NaN: the predictor flags those samples
+(:class:`~slipwalk.estimation.config.LogConfig`), and reports any unreadable cell with its file,
+line and column. Empty cells and ``nan`` are kept as NaN: the predictor flags those samples
 invalid, holds its state and counts them.
 
 The file is UTF-8 text (a leading byte-order mark is skipped); every line has exactly as many
@@ -33,10 +33,10 @@ from typing import Any, TextIO
 import numpy as np
 import numpy.typing as npt
 
-from estimation.config import EstimatorConfig, LogConfig
-from estimation.friction_estimator import SlipState
-from estimation.slip_predictor import PredictionLog
-from slipwalk.errors import FieldError, InputFileError, LogFormatError
+from slipwalk.core.errors import FieldError, InputFileError, LogFormatError
+from slipwalk.estimation.config import EstimatorConfig, LogConfig
+from slipwalk.estimation.friction_estimator import SlipState
+from slipwalk.estimation.slip_predictor import PredictionLog
 
 __all__ = [
     "KNOWN_COLUMNS",

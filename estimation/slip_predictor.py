@@ -40,8 +40,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from estimation.config import EstimatorConfig
-from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
+from slipwalk.estimation.config import EstimatorConfig
+from slipwalk.estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
 
 __all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
 
@@ -213,11 +213,11 @@ class FootSlipPredictor:
             ffx, ffy: Sole friction force in the foot frame (N); needed only by the
                 ``sole_force`` detector.
             mz: Yaw moment of the floor on the sole about its centre of pressure (N m,
-                :func:`~estimation.torsion.sole_torsion`); used with ``torsion_radius > 0``
+                :func:`~slipwalk.estimation.torsion.sole_torsion`); used with ``torsion_radius > 0``
                 (must then be finite).
             rho: This sample's torsional friction radius (m), used with
                 ``torsion_radius_model = "sole_corners"``
-                (:func:`~estimation.torsion.corner_torsion_radius`): the larger of it and
+                (:func:`~slipwalk.estimation.torsion.corner_torsion_radius`): the larger of it and
                 ``torsion_radius`` is taken (NaN: ``torsion_radius``).
         """
         self.samples += 1

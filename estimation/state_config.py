@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from slipwalk.config import config_section, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = ["AttitudeConfig", "ComEstimatorConfig"]
 

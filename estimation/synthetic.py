@@ -15,7 +15,7 @@ and the foot sticks while :math:`|F_t| \le F_s`. The foot's tangential dynamics
 the foot swings: no normal load, the ankle sensor sees the foot's weight and the swing
 inertia, the accelerometer sees the swing motion.
 
-The generated signals follow the estimator's input convention (see ``estimation.replay``):
+The generated signals follow the estimator's input convention (see ``slipwalk.estimation.replay``):
 ``fx, fy`` the tangential force applied to the foot through the ankle, ``fz`` the normal load
 (positive when loaded), ``ax, ay, az`` the foot accelerometer (specific force; the foot is
 flat, so gravity appears on z only), ``ffx, ffy`` the sole's friction force (section 4.2),

@@ -13,7 +13,7 @@ where :math:`\rho` is the sole's torsional friction radius: the yaw moment per u
 friction force that the sole resists when it only turns about its centre of pressure,
 :math:`\rho = \sum_i N_i |r_i - p| / \sum_i N_i` over the points :math:`r_i` that carry the
 load :math:`N_i`. The estimator then takes :math:`\sqrt{F_t^2 + (M_z/\rho)^2}` as the
-tangential magnitude (:class:`~estimation.slip_predictor.FootSlipPredictor`).
+tangential magnitude (:class:`~slipwalk.estimation.slip_predictor.FootSlipPredictor`).
 
 :math:`\rho` depends on where the load is. :func:`corner_torsion_radius` gives it for a
 rectangular sole that touches the floor at its four corners (the contact model of the

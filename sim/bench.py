@@ -1,10 +1,10 @@
 """Cost of one physics tick with the full sensor and ground-truth read: :func:`bench_physics_step`.
 
 The robot stands on the uniform floor with the default (noisy) sensors under a joint PD
-computed outside the timed region; each :meth:`sim.world.World.step` (torques in, one
+computed outside the timed region; each :meth:`slipwalk.sim.world.World.step` (torques in, one
 ``stepSimulation``, state read, sensor models, ground truth out) is timed alone with
 ``time.perf_counter``, and so is the ``stepSimulation`` call inside it
-(:attr:`sim.world.World.last_physics_seconds`).
+(:attr:`slipwalk.sim.world.World.last_physics_seconds`).
 """
 
 from __future__ import annotations
@@ -12,33 +12,25 @@ from __future__ import annotations
 import logging
 import time
 import tomllib
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
-from sim.world import World
-from slipwalk.config import from_mapping
-from slipwalk.errors import InputFileError
+from slipwalk.core.config import from_mapping
+from slipwalk.core.config_files import find_config
+from slipwalk.sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
+from slipwalk.sim.world import World
 
 __all__ = ["bench_physics_step", "robot_config"]
 
 logger = logging.getLogger(__name__)
 
-_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "robots"
-
 
 def robot_config(robot: str) -> RobotConfig:
-    """The ``[robot]`` section of ``robot``: a name under ``configs/robots/`` or a TOML path."""
-    path = Path(robot)
-    if path.suffix != ".toml":
-        path = _CONFIGS / f"{robot}.toml"
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        known = ", ".join(sorted(p.stem for p in _CONFIGS.glob("*.toml")))
-        raise InputFileError(str(path), f"no such robot configuration (known: {known})") from None
+    """The ``[robot]`` section of ``robot``: a shipped robot's name (``configs/robots/``) or a
+    TOML path."""
+    path = find_config(robot, "robots")
+    data = tomllib.loads(path.read_text())
     return from_mapping(
         RobotConfig, data.get("robot", {}), prefix="robot.", fallback_source=str(path)
     )
@@ -53,7 +45,7 @@ def bench_physics_step(
         robot: ``"suralp"``, ``"talos"`` (files under ``configs/robots/``) or a TOML path.
         n_steps: Timed steps (after 200 steps of settling).
         seed: Sensor seed.
-        reuse_buffers: :class:`~sim.world.World`'s option (readings overwritten in place).
+        reuse_buffers: :class:`~slipwalk.sim.world.World`'s option (readings overwritten in place).
 
     Returns:
         ``robot``, ``n_joints``, ``n_steps``, ``step_median_us`` and ``step_p99_us`` (the whole

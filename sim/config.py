@@ -1,9 +1,9 @@
 """Configuration of the simulator: sections ``[robot]``, ``[floor]``, ``[sensors]`` and ``[sim]``.
 
-Every field carries its unit, a description and its range (see :mod:`slipwalk.config`); rules
+Every field carries its unit, a description and its range (see :mod:`slipwalk.core.config`); rules
 that involve several fields are checked in ``_check`` and raise
-:class:`~slipwalk.errors.FieldError` naming the key (``patches[2].x_max``), which the loader
-turns into a :class:`~slipwalk.errors.ConfigError` naming the file and the full key
+:class:`~slipwalk.core.errors.FieldError` naming the key (``patches[2].x_max``), which the loader
+turns into a :class:`~slipwalk.core.errors.ConfigError` naming the file and the full key
 (``floor.patches[2].x_max``).
 
 Frames: the world frame has x forward (the walking direction), y to the left and z up; the
@@ -18,8 +18,8 @@ from __future__ import annotations
 
 from typing import Literal
 
-from slipwalk.config import config_section, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = [
     "BipedConfig",
@@ -584,7 +584,7 @@ _CHANNEL_DIMS = {
 class SensorsConfig:
     """The robot's sensors (``[sensors]``); defaults are realistic, ``ideal.toml`` is exact.
 
-    Sign conventions (see :mod:`sim.sensors`): the ankle F/T sensor reports the wrench the
+    Sign conventions (see :mod:`slipwalk.sim.sensors`): the ankle F/T sensor reports the wrench the
     foot exerts on the leg, in the foot frame, moments about the ankle point (standing still:
     the ground's wrench minus the foot's weight, fz > 0 when loaded); accelerometers report
     the specific force a - g in their own frame (+9.81 m/s^2 on z at rest); the sole points

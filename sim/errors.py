@@ -1,13 +1,13 @@
 """Exceptions of the simulator.
 
-Configuration mistakes are :class:`slipwalk.errors.FieldError` / ``ConfigError`` (raised by
+Configuration mistakes are :class:`slipwalk.core.errors.FieldError` / ``ConfigError`` (raised by
 the ``[robot]``, ``[floor]``, ``[sensors]`` and ``[sim]`` sections themselves); these are the
 errors of using or running a world.
 """
 
 from __future__ import annotations
 
-from slipwalk.errors import SlipwalkError
+from slipwalk.core.errors import SlipwalkError
 
 __all__ = ["SimulationError", "TorqueInputError", "UnknownLinkError", "WorldClosedError"]
 
@@ -17,7 +17,7 @@ class SimulationError(SlipwalkError):
 
 
 class TorqueInputError(SimulationError, ValueError):
-    """The joint torques given to :meth:`sim.world.World.step` are malformed.
+    """The joint torques given to :meth:`slipwalk.sim.world.World.step` are malformed.
 
     Attributes:
         expected: Number of actuated joints.
@@ -35,7 +35,7 @@ class TorqueInputError(SimulationError, ValueError):
 
 
 class WorldClosedError(SimulationError):
-    """The world was used after :meth:`sim.world.World.close`."""
+    """The world was used after :meth:`slipwalk.sim.world.World.close`."""
 
 
 class UnknownLinkError(SimulationError, KeyError):

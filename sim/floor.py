@@ -1,10 +1,10 @@
 """A mixed-friction floor in PyBullet: flush static boxes, one coefficient each.
 
 PyBullet's friction coefficient of a contact is the PRODUCT of the two bodies'
-``lateralFriction``: the robot's links are set to 1.0 (:mod:`sim.world`) so that a floor
-box's value is the true coefficient. The floor of :class:`~sim.config.FloorConfig` is cut by
-:func:`~sim.floor_layout.floor_rectangles` into non-overlapping rectangles, each built as a
-static box of thickness ``thickness`` whose top face is the plane z = 0: patches are flush
+``lateralFriction``: the robot's links are set to 1.0 (:mod:`slipwalk.sim.world`) so that a floor
+box's value is the true coefficient. The floor of :class:`~slipwalk.sim.config.FloorConfig` is cut
+by :func:`~slipwalk.sim.floor_layout.floor_rectangles` into non-overlapping rectangles, each built
+as a static box of thickness ``thickness`` whose top face is the plane z = 0: patches are flush
 with the base and with each other, and a foot across two of them touches both. The boxes are
 static rigid bodies (``useMaximalCoordinates``): about 20 % cheaper per step than static
 multibodies for the same contacts.
@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import pybullet as pb
 
-from sim.config import FloorConfig
-from sim.errors import SimulationError
-from sim.floor_layout import Rect, all_patches, floor_rectangles
+from slipwalk.sim.config import FloorConfig
+from slipwalk.sim.errors import SimulationError
+from slipwalk.sim.floor_layout import Rect, all_patches, floor_rectangles
 
 __all__ = ["Floor", "build_floor", "set_lateral_friction"]
 

@@ -4,7 +4,7 @@ Pure geometry, no physics engine: :func:`generate_patches` draws the patches of
 ``[floor.generator]``, :func:`floor_rectangles` splits the whole floor into non-overlapping
 rectangles (each patch one rectangle, the base floor around them cut into as few rectangles as
 a row-then-column merge gives), every one with its own coefficient. Built as boxes whose top
-faces are all at z = 0 (:mod:`sim.floor`), they make a flush floor.
+faces are all at z = 0 (:mod:`slipwalk.sim.floor`), they make a flush floor.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.config import FloorConfig, FloorGeneratorConfig
+from slipwalk.sim.config import FloorConfig, FloorGeneratorConfig
 
 __all__ = ["Rect", "all_patches", "floor_rectangles", "generate_patches"]
 

@@ -25,13 +25,13 @@ import math
 
 import pybullet as pb
 
-from sim.config import StaticFrictionConfig
+from slipwalk.sim.config import StaticFrictionConfig
 
 __all__ = ["StaticFrictionEmulation"]
 
 
 class StaticFrictionEmulation:
-    """The friction law of :class:`~sim.config.StaticFrictionConfig`.
+    """The friction law of :class:`~slipwalk.sim.config.StaticFrictionConfig`.
 
     Attributes:
         config: The settings.

@@ -8,7 +8,7 @@ The reading's arrays are read-only views: copy before modifying. What a tick ret
 valid after later ticks, unless the world was made with ``reuse_buffers=True`` (then the next
 tick overwrites the arrays in place).
 
-Sign conventions of the sensors (see :mod:`sim.sensors`):
+Sign conventions of the sensors (see :mod:`slipwalk.sim.sensors`):
 
 * ``ankle_wrench_in_foot[i] = (fx, fy, fz, mx, my, mz)``: the wrench the foot exerts on the
   leg at the ankle F/T sensor, forces in N, moments in N m about the ankle point, both

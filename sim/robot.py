@@ -1,6 +1,6 @@
 """What the rest of the project needs to know about a robot: :class:`RobotDescription`.
 
-One description for every robot, built from :class:`~sim.config.RobotConfig` by
+One description for every robot, built from :class:`~slipwalk.sim.config.RobotConfig` by
 :func:`describe_robot`: the generated SURALP-like biped (``kind = "generated"``) or a URDF
 file such as Talos (``kind = "urdf"``). On both, the sole frames are links named
 ``left_foot`` and ``right_foot`` (origin at the sole centre, x forward, z up), the trunk is
@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.config import RobotConfig
-from sim.urdf import biped_joint_names, biped_standing_pose, biped_urdf, write_urdf
-from sim.urdf_import import prepare_urdf, resolve_package_uri
-from sim.urdf_tree import UrdfTree, parse_urdf
-from slipwalk.errors import FieldError
+from slipwalk.core.errors import FieldError
+from slipwalk.sim.config import RobotConfig
+from slipwalk.sim.urdf import biped_joint_names, biped_standing_pose, biped_urdf, write_urdf
+from slipwalk.sim.urdf_import import prepare_urdf, resolve_package_uri
+from slipwalk.sim.urdf_tree import UrdfTree, parse_urdf
 
 __all__ = ["FOOT_FRAMES", "RobotDescription", "default_urdf_dir", "describe_robot"]
 

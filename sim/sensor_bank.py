@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from sim.config import ChannelConfig
+from slipwalk.sim.config import ChannelConfig
 
 __all__ = ["ChannelSpec", "SensorBank"]
 

@@ -1,8 +1,8 @@
 r"""The robot's sensors: physical models and the measurement chain of each.
 
-:class:`SensorSuite` turns the true physical quantities computed by :class:`sim.world.World`
-into a :class:`~sim.readings.SensorReading`, through one
-:class:`~sim.sensor_bank.SensorBank` that applies every channel's rate, noise, bias and
+:class:`SensorSuite` turns the true physical quantities computed by
+:class:`slipwalk.sim.world.World` into a :class:`~slipwalk.sim.readings.SensorReading`, through one
+:class:`~slipwalk.sim.sensor_bank.SensorBank` that applies every channel's rate, noise, bias and
 faults in one vectorized pass, from the generator given to the suite.
 
 Physical models and sign conventions:
@@ -41,9 +41,9 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from sim.config import CHANNEL_DIMS, SensorsConfig
-from sim.readings import SensorReading, new_sensor_reading
-from sim.sensor_bank import ChannelSpec, SensorBank
+from slipwalk.sim.config import CHANNEL_DIMS, SensorsConfig
+from slipwalk.sim.readings import SensorReading, new_sensor_reading
+from slipwalk.sim.sensor_bank import ChannelSpec, SensorBank
 
 __all__ = [
     "SensorSuite",
@@ -145,13 +145,13 @@ class SensorSuite:
         dt_physics: Physics step (s).
         rng: Generator of every channel's noise and faults (owned by the suite from now on).
         reuse_buffers: Return the same read-only arrays every tick, overwritten by the next
-            reading (see :class:`~sim.sensor_bank.SensorBank`); default new arrays.
+            reading (see :class:`~slipwalk.sim.sensor_bank.SensorBank`); default new arrays.
 
     Attributes:
         config: The section.
         sole_points_in_foot: (l, 2) sensor points (x, y) in the foot frame (m).
         bank: The channels' measurement models, in the order of
-            :data:`sim.config.CHANNEL_DIMS`.
+            :data:`slipwalk.sim.config.CHANNEL_DIMS`.
     """
 
     def __init__(
@@ -303,7 +303,7 @@ class SensorSuite:
         joint_torques: Array,
         torques_clipped: npt.NDArray[np.bool_],
     ) -> SensorReading:
-        """Measure the true values (shapes as in :class:`~sim.readings.SensorReading`).
+        """Measure the true values (shapes as in :class:`~slipwalk.sim.readings.SensorReading`).
 
         Args:
             step: Physics step since the reset (0 at the reset).
@@ -337,7 +337,8 @@ class SensorSuite:
         """:meth:`read` from one flat sequence of floats (the 1 kHz path).
 
         Args:
-            values: Every true value, flat, in the order of :data:`sim.config.CHANNEL_DIMS`:
+            values: Every true value, flat, in the order of
+            :data:`slipwalk.sim.config.CHANNEL_DIMS`:
                 ankle wrenches (2 x 6), foot specific forces (2 x 3), IMU specific force (3),
                 IMU angular velocity (3), joint positions (n), joint velocities (n), sole
                 forces (2 x l x 3). The sole forces are not used (any numbers will do) at a

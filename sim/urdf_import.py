@@ -19,8 +19,8 @@ import re
 import sys
 from pathlib import Path
 
-from sim.urdf import write_urdf
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
+from slipwalk.sim.urdf import write_urdf
 
 __all__ = ["package_search_dirs", "prepare_urdf", "resolve_package_uri"]
 
@@ -105,8 +105,8 @@ def prepare_urdf(
         aliases: New frame name -> link it is attached to (identity transform); a name that is
             already a link of the file is skipped.
         existing_links: Links of the file.
-        directory: Where the copy goes (content-hashed name, see :func:`sim.urdf.write_urdf`).
-        stem: Start of the file name.
+        directory: Where the copy goes (content-hashed name, see
+        :func:`slipwalk.sim.urdf.write_urdf`). stem: Start of the file name.
         frame_link_mass: Mass of each added frame link (kg).
     """
     text = source.read_text()
@@ -136,5 +136,5 @@ def prepare_urdf(
     end = text.rfind("</robot>")
     if end < 0:
         raise InputFileError(str(source), "no </robot> closing tag")
-    text = text[:end] + "  <!-- Frames added by sim.urdf_import -->\n" + added + text[end:]
+    text = text[:end] + "  <!-- Frames added by slipwalk.sim.urdf_import -->\n" + added + text[end:]
     return write_urdf(text, directory, stem)

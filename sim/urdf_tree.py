@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 
 __all__ = ["UrdfJoint", "UrdfTree", "parse_urdf"]
 

@@ -4,8 +4,8 @@
 sections and a seed. :meth:`World.reset` stands the robot on the floor (its lowest point
 touching it, found with ``getClosestPoints``, zero velocities); :meth:`World.step` applies one
 vector of joint torques (clipped at the limits) for one ``dt_physics`` and returns the
-:class:`~sim.readings.SensorReading` (for the controller and estimators) and, separately,
-the :class:`~sim.readings.GroundTruth` (for metrics only).
+:class:`~slipwalk.sim.readings.SensorReading` (for the controller and estimators) and, separately,
+the :class:`~slipwalk.sim.readings.GroundTruth` (for metrics only).
 
 Physics set-up, each point checked against PyBullet's behaviour:
 
@@ -13,7 +13,7 @@ Physics set-up, each point checked against PyBullet's behaviour:
   (``VELOCITY_CONTROL`` with zero force); joints outside ``joint_names`` are passive;
 * friction: every robot link's ``lateralFriction`` is 1.0 (set in its own call, read back),
   so the floor box's value is the true coefficient; with the static-friction emulation the
-  feet carry the multiplier mu(v)/mu_c instead (:mod:`sim.friction_emulation`);
+  feet carry the multiplier mu(v)/mu_c instead (:mod:`slipwalk.sim.friction_emulation`);
 * link damping is set to 0 (PyBullet's default 0.04 would act as air drag on the robot);
 * inertias are those of the URDF (``URDF_USE_INERTIA_FROM_FILE``); self-collision is off;
 * link states are read with ``computeForwardKinematics=1``: without it, the cached link poses
@@ -43,14 +43,19 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as pb
 
-from sim import vec3 as v3
-from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
-from sim.errors import SimulationError, TorqueInputError, UnknownLinkError, WorldClosedError
-from sim.floor import Floor, build_floor, set_lateral_friction
-from sim.friction_emulation import StaticFrictionEmulation
-from sim.readings import GroundTruth, SensorReading, new_foot_truth, new_ground_truth
-from sim.robot import RobotDescription, describe_robot
-from sim.sensors import SensorSuite
+from slipwalk.sim import vec3 as v3
+from slipwalk.sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
+from slipwalk.sim.errors import (
+    SimulationError,
+    TorqueInputError,
+    UnknownLinkError,
+    WorldClosedError,
+)
+from slipwalk.sim.floor import Floor, build_floor, set_lateral_friction
+from slipwalk.sim.friction_emulation import StaticFrictionEmulation
+from slipwalk.sim.readings import GroundTruth, SensorReading, new_foot_truth, new_ground_truth
+from slipwalk.sim.robot import RobotDescription, describe_robot
+from slipwalk.sim.sensors import SensorSuite
 
 __all__ = ["World"]
 
@@ -86,8 +91,8 @@ class World:
             next step. Default False: what a step returns stays valid.
 
     Attributes:
-        description: The robot (:class:`~sim.robot.RobotDescription`).
-        floor: The floor (:class:`~sim.floor.Floor`), with ``mu_at(x, y)``.
+        description: The robot (:class:`~slipwalk.sim.robot.RobotDescription`).
+        floor: The floor (:class:`~slipwalk.sim.floor.Floor`), with ``mu_at(x, y)``.
         client: PyBullet client id.
         body: PyBullet body id of the robot.
         emulation: The static-friction emulation.
@@ -460,8 +465,8 @@ class World:
         """Read the engine's state once and build the reading and the ground truth.
 
         This runs every tick, so it is written for CPython's speed: five PyBullet queries,
-        small vectors as float locals and tuples (the formulas of :mod:`sim.vec3`, written out
-        in the same order of operations, so the results are the same to the bit), each
+        small vectors as float locals and tuples (the formulas of :mod:`slipwalk.sim.vec3`, written
+        out in the same order of operations, so the results are the same to the bit), each
         foot's contact points summed in one pass (ground truth and sole sensors together),
         and the sensor values handed to the sensor bank as one flat list.
         """

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controller.robot_model import FOOT_NAMES
-from estimation.contact_force_model import ContactForceModel
-from estimation.filtered_dynamics import FirstOrderFilter
+from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.estimation.contact_force_model import ContactForceModel
+from slipwalk.estimation.filtered_dynamics import FirstOrderFilter
 from slipwalk.settings import Settings
 
 __all__ = ["CONTACT_FORCE_CUTOFF", "CONTACT_FORCE_SECONDS", "bench_contact_force"]

@@ -3,18 +3,19 @@
 A walk of the scenario runs as ``slipwalk walk`` runs it (the closed loop and its log writer,
 into a temporary folder) while every tick's stages are timed with ``time.perf_counter``:
 
-* ``physics``: PyBullet's ``stepSimulation`` alone (:attr:`sim.world.World.last_physics_seconds`),
-  the reference every other figure is divided by: it is measured in the same run, so the
-  ratio carries over between machines better than a time;
+* ``physics``: PyBullet's ``stepSimulation`` alone
+  (:attr:`slipwalk.sim.world.World.last_physics_seconds`), the reference every other figure is
+  divided by: it is measured in the same run, so the ratio carries over between machines better than
+  a time;
 * ``sensor_read``: the engine's state read into the sensor reading and the ground truth
-  (:attr:`~sim.world.World.last_read_seconds`); ``world_other``: the rest of ``World.step``
+  (:attr:`~slipwalk.sim.world.World.last_read_seconds`); ``world_other``: the rest of ``World.step``
   (torque commands, external forces);
 * ``base_estimator``: the inputs' validity holds and the base state estimator
   (:attr:`~slipwalk.closed_loop.ClosedLoop.base_us`); ``predictor``: both feet's slip
   predictors (:attr:`~slipwalk.closed_loop.ClosedLoop.predictor_us`);
 * ``model``: the robot model's terms (pinocchio); ``pattern``: the walking pattern;
-  ``reactions``: the slip reactions (:class:`~controller.walker.Walker` timers);
-* ``qp_assemble``, ``qp_solve``: the whole-body QP (:class:`~controller.wbc.QpResult`);
+  ``reactions``: the slip reactions (:class:`~slipwalk.controller.walker.Walker` timers);
+* ``qp_assemble``, ``qp_solve``: the whole-body QP (:class:`~slipwalk.controller.wbc.QpResult`);
 * ``walker_other``: the rest of the walker (task laws, the ZMP, the contact set);
 * ``log``: the log writer's row (:class:`~slipwalk.walk_run.TickLogger`), its chunk writes
   included; ``loop_other``: the closed loop's own bookkeeping between its timers.

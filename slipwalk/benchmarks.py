@@ -13,11 +13,11 @@ moves them by tens of per cent: read them with the load average that
   :attr:`QpResult.solve_us`), and the real-time factor, simulated time over the wall time of
   the ticks (no logging) (:func:`bench_controller`).
 * ``qp``: the QP of one single-support and one double-support tick of that walk, exported
-  from :class:`~controller.wbc.WholeBodyQP` (:func:`export_qp`) and solved through
+  from :class:`~slipwalk.controller.wbc.WholeBodyQP` (:func:`export_qp`) and solved through
   ``qpsolvers`` by every installed backend (:func:`bench_qp_backends`).
 * ``placo``: the same two states and task accelerations given to placo's DynamicsSolver
-  (:mod:`controller.placo_dynamics`), and our walking pattern against placo's
-  WalkPatternGenerator on the scenario's footsteps (:mod:`controller.placo_crosscheck`)
+  (:mod:`slipwalk.controller.placo_dynamics`), and our walking pattern against placo's
+  WalkPatternGenerator on the scenario's footsteps (:mod:`slipwalk.controller.placo_crosscheck`)
   (:func:`bench_placo`).
 * ``loop``: a walk with its log, every stage of the tick timed, and the whole step's ratio
   to ``stepSimulation`` measured in the same run (:mod:`slipwalk.bench_loop`).
@@ -47,16 +47,16 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import Footstep
-from controller.walk_pattern import PatternSample
-from controller.walker import Walker, WalkerOutput
-from controller.wbc import WholeBodyQP
-from estimation.config import EstimatorConfig
-from estimation.slip_predictor import FootSlipPredictor, predict_batch
-from estimation.synthetic import SyntheticFoot, simulate_foot
-from sim.robot import RobotDescription
-from slipwalk.errors import SlipwalkError
+from slipwalk.controller.footsteps import Footstep
+from slipwalk.controller.walk_pattern import PatternSample
+from slipwalk.controller.walker import Walker, WalkerOutput
+from slipwalk.controller.wbc import WholeBodyQP
+from slipwalk.core.errors import SlipwalkError
+from slipwalk.estimation.config import EstimatorConfig
+from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch
+from slipwalk.estimation.synthetic import SyntheticFoot, simulate_foot
 from slipwalk.settings import Settings
+from slipwalk.sim.robot import RobotDescription
 
 __all__ = [
     "BUDGET_US",
@@ -595,12 +595,12 @@ def bench_qp_backends(
 
 
 def _placo_dynamics(record: WalkRecord, settings: Settings, repeats: int) -> dict[str, Any]:
-    from controller.placo_dynamics import (
+    from slipwalk.closed_loop import robot_model_of
+    from slipwalk.controller.placo_dynamics import (
         PlacoDynamics,
         compare_dynamics_with_placo,
         reference_tasks,
     )
-    from slipwalk.closed_loop import robot_model_of
 
     d = record.description
     model = robot_model_of(d)
@@ -690,7 +690,7 @@ def _placo_dynamics(record: WalkRecord, settings: Settings, repeats: int) -> dic
 
 
 def _placo_walk_pattern(record: WalkRecord, settings: Settings, quick: bool) -> dict[str, Any]:
-    from controller.placo_crosscheck import compare_with_placo
+    from slipwalk.controller.placo_crosscheck import compare_with_placo
 
     d = record.description
     gait = settings.gait
@@ -720,10 +720,10 @@ def bench_placo(
     """placo's DynamicsSolver at the walk's snapshots, and placo's WalkPatternGenerator.
 
     ``dynamics``: per snapshot the torque, force and acceleration differences and the solve
-    times (see :func:`controller.placo_dynamics.compare_dynamics_with_placo`), and the ratios
-    of our time to placo's ``solve`` (in the loop: warm-started medians of the walk's ticks
+    times (see :func:`slipwalk.controller.placo_dynamics.compare_dynamics_with_placo`), and the
+    ratios of our time to placo's ``solve`` (in the loop: warm-started medians of the walk's ticks
     with the same number of feet; cold: the same state, a new ProxQP object per solve).
-    ``walk_pattern``: :func:`controller.placo_crosscheck.compare_with_placo` on the
+    ``walk_pattern``: :func:`slipwalk.controller.placo_crosscheck.compare_with_placo` on the
     scenario's footsteps (the first :data:`QUICK_WPG_STEPS` steps with ``quick``).
     """
     out: dict[str, Any] = {}

@@ -21,8 +21,9 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from slipwalk.config import load_config
-from slipwalk.errors import UserError
+from slipwalk.core.config import load_config
+from slipwalk.core.config_files import find_config
+from slipwalk.core.errors import UserError
 from slipwalk.settings import Settings
 
 __all__ = ["main"]
@@ -131,6 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.config:
                 raise UserError("course: give the scenario as NAME, not with --config")
             config = resolve_scenario(args.name)
+        elif config is not None:
+            config = find_config(config, "scenarios")
         settings = load_config(Settings, config, args.overrides)
         status: int = args.run(args, settings)
         sys.stdout.flush()

@@ -1,12 +1,12 @@
 """One closed-loop walk: the simulator, the robot's estimators and the walker, tick by tick.
 
-:class:`ClosedLoop` owns a :class:`~sim.world.World` and everything that runs on the robot:
+:class:`ClosedLoop` owns a :class:`~slipwalk.sim.world.World` and everything that runs on the robot:
 the base state estimators (IMU attitude and leg odometry, and with ``controller.base_state =
 "com_filter"`` or ``controller.log_com_filter`` the paper's CoM filter on them,
-:class:`~controller.com_base_estimator.ComBaseEstimator`, logged beside it;
+:class:`~slipwalk.controller.com_base_estimator.ComBaseEstimator`, logged beside it;
 ``controller.base_state`` says which the controller gets, or the simulator's truth with
 ``"ground_truth"``), one slip predictor per foot and the
-:class:`~controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
+:class:`~slipwalk.controller.walker.Walker`. :meth:`ClosedLoop.tick` runs one control tick on the
 sensor readings, then one physics step, and returns both sides for logging. Ground truth
 never reaches the controller, except where the closed loop injects it on purpose: the
 ``ground_truth`` base option (development) and, in ``oracle`` mode, the truth as the
@@ -25,23 +25,23 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as pb
 
-from controller.com_base_estimator import ComBaseEstimator
-from controller.footsteps import Footstep, Side
-from controller.reactions import FootEstimate, SlipReactions
-from controller.robot_model import FOOT_NAMES, RobotModel
-from controller.state_estimator import BaseStateEstimator, HoldLastValid
-from controller.walker import BaseState, Walker, WalkerOutput
-from estimation.attitude import AttitudeEstimator
-from estimation.contact_force_model import ContactForceModel
-from estimation.lipm import com_acceleration_from_imu, imu_acceleration_from_specific_force
-from estimation.slip_predictor import FootSlipPredictor
-from estimation.torsion import centre_of_pressure, corner_torsion_radius
-from sim.readings import GroundTruth, SensorReading
-from sim.robot import RobotDescription
-from sim.world import World
-from slipwalk.errors import UserError
+from slipwalk.controller.com_base_estimator import ComBaseEstimator
+from slipwalk.controller.footsteps import Footstep, Side
+from slipwalk.controller.reactions import FootEstimate, SlipReactions
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.state_estimator import BaseStateEstimator, HoldLastValid
+from slipwalk.controller.walker import BaseState, Walker, WalkerOutput
+from slipwalk.core.errors import UserError
+from slipwalk.estimation.attitude import AttitudeEstimator
+from slipwalk.estimation.contact_force_model import ContactForceModel
+from slipwalk.estimation.lipm import com_acceleration_from_imu, imu_acceleration_from_specific_force
+from slipwalk.estimation.slip_predictor import FootSlipPredictor
+from slipwalk.estimation.torsion import centre_of_pressure, corner_torsion_radius
 from slipwalk.oracle import OracleEstimates
 from slipwalk.settings import Settings
+from slipwalk.sim.readings import GroundTruth, SensorReading
+from slipwalk.sim.robot import RobotDescription
+from slipwalk.sim.world import World
 
 __all__ = ["ClosedLoop", "ControlInputs", "pack_true_state", "perturb_masses", "robot_model_of"]
 
@@ -53,7 +53,7 @@ _ZERO3 = np.zeros(3)
 @dataclass
 class ControlInputs:
     """The sensor readings as the controller uses them: dropouts replaced by the last valid
-    value (the walker's :class:`~controller.walker.WalkerReading`)."""
+    value (the walker's :class:`~slipwalk.controller.walker.WalkerReading`)."""
 
     time: float
     joint_positions: FloatArray
@@ -357,7 +357,9 @@ class ClosedLoop:
             if self._torsion:
                 px, py = centre_of_pressure(w[0], w[1], w[2], w[3], w[4], self._ankle_height)
                 if math.isfinite(px) and math.isfinite(py):
-                    torsion = w[5] - px * w[1] + py * w[0]  # estimation.torsion.sole_torsion
+                    torsion = (
+                        w[5] - px * w[1] + py * w[0]
+                    )  # slipwalk.estimation.torsion.sole_torsion
                     if self._sole_half_size is not None:
                         ox, oy = self._ankle_xy_in_sole[i]
                         rho = corner_torsion_radius(px + ox, py + oy, *self._sole_half_size)

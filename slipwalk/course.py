@@ -35,8 +35,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from slipwalk.core.errors import UserError
 from slipwalk.course_config import CourseConfig
-from slipwalk.errors import UserError
 from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, result_row, run_jobs

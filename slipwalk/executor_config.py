@@ -17,7 +17,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 
 __all__ = ["EXECUTORS", "LOCAL", "ExecutorConfig", "parse_ray_address"]
 

@@ -17,7 +17,7 @@ Columns read (per foot ``F`` in ``left``, ``right``; other columns are ignored):
   the sole centre, -1 for the base floor).
 
 A missing column, a wrong shape or length, an infinite value, a non-increasing ``t`` or a
-state outside 0-2 raise :class:`~slipwalk.errors.LogFormatError` naming the column.
+state outside 0-2 raise :class:`~slipwalk.core.errors.LogFormatError` naming the column.
 
 Definitions
 -----------
@@ -95,7 +95,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import LogFormatError
+from slipwalk.core.errors import LogFormatError
 from slipwalk.metrics_config import MetricsConfig
 
 __all__ = [

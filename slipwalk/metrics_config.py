@@ -7,7 +7,7 @@ the run's (``[run] path_direction``) and is passed to :func:`slipwalk.metrics.co
 
 from __future__ import annotations
 
-from slipwalk.config import config_section, setting
+from slipwalk.core.config import config_section, setting
 
 __all__ = ["MetricsConfig"]
 

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import math
 
-from controller.reactions import FootEstimate
-from controller.robot_model import FOOT_NAMES
-from sim.floor import Floor
-from sim.readings import GroundTruth
+from slipwalk.controller.reactions import FootEstimate
+from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.sim.floor import Floor
+from slipwalk.sim.readings import GroundTruth
 
 __all__ = ["OracleEstimates"]
 

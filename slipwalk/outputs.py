@@ -31,8 +31,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from slipwalk.config import dump_toml, to_mapping
-from slipwalk.errors import InputFileError, OutputDirError
+from slipwalk.core.config import dump_toml, to_mapping
+from slipwalk.core.errors import InputFileError, OutputDirError
 
 __all__ = [
     "OVERWRITE_HELP",

@@ -15,7 +15,7 @@ slipwalk[cluster]``). Contracts:
 * Ctrl-C cancels every task not finished (a running walk is interrupted, a queued one never
   starts) and is re-raised: the rows recorded so far stay in the CSV, the rest run on resume;
 * a cluster that fails as a whole (not one task) stops the command with a
-  :class:`~slipwalk.errors.UserError` that says how many walks were recorded, except a head
+  :class:`~slipwalk.core.errors.UserError` that says how many walks were recorded, except a head
   that goes away, after which Ray itself ends the process (exit status 1); either way the CSV
   holds the walks recorded and a second call resumes.
 
@@ -38,7 +38,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 from slipwalk.executor_config import ExecutorConfig
 from slipwalk.parallel_runs import RunJob, result_row, run_one
 

@@ -9,7 +9,7 @@ The folder is the output of one of five commands, told apart by its files:
   of :mod:`slipwalk.report_sweep`);
 * ``tune``: ``tune.json`` and ``trials.csv`` with ``pareto.csv`` (:mod:`slipwalk.tune`; the
   tables and figures of :mod:`slipwalk.report_tune`);
-* ``estimate``: ``summary.json`` and ``estimates.csv`` (:mod:`estimation.replay`), with
+* ``estimate``: ``summary.json`` and ``estimates.csv`` (:mod:`slipwalk.estimation.replay`), with
   ``config.toml``; the source log named in ``summary.json`` is read again when it is still
   there (for the tangential force, the acceleration and the ``label`` column).
 
@@ -36,7 +36,7 @@ Figures (Hashlamon et al. 2015, section 6):
   ``course_metrics.png`` (mu_crit and the figures per mode and mu as bars).
 
 Bad inputs (a missing or corrupt metrics, summary or course file, a truncated log chunk, a
-log without a column the report needs) raise :class:`~slipwalk.errors.InputFileError` naming
+log without a column the report needs) raise :class:`~slipwalk.core.errors.InputFileError` naming
 the file.
 """
 
@@ -49,7 +49,7 @@ import re
 from collections.abc import Sequence
 from pathlib import Path
 
-from slipwalk.errors import InputFileError, UserError
+from slipwalk.core.errors import InputFileError, UserError
 from slipwalk.report_common import FigureFile, Report, load_settings
 from slipwalk.report_html import page, write_text_atomic
 

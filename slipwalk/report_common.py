@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 
 __all__ = [
     "FEET",
@@ -91,7 +91,7 @@ def load_settings(folder: Path, config: str | Path | None, overrides: Sequence[s
     Raises:
         InputFileError: the file is missing. ConfigError: a bad key or value.
     """
-    from slipwalk.config import load_config
+    from slipwalk.core.config import load_config
     from slipwalk.settings import Settings
 
     path = Path(config) if config is not None else folder / "config.toml"

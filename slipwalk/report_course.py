@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 from slipwalk.report_common import FigureFile, Report, number, read_json
 from slipwalk.report_html import column_header, table, unit_of
 from slipwalk.report_spread import read_rows

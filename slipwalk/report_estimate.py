@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import InputFileError, UserError
+from slipwalk.core.errors import InputFileError, UserError
 from slipwalk.report_common import FloatArray, Report, read_json
 from slipwalk.report_html import scalar_rows, table
 from slipwalk.report_series import Series, first_true, time_figures
@@ -130,7 +130,7 @@ def write_estimate(
             "tangential force, the acceleration and the true slip (label) are not shown."
         )
     else:
-        from estimation.replay import read_log
+        from slipwalk.estimation.replay import read_log
 
         try:
             rec = read_log(src, settings.log, needs_sole_force=est_cfg.detector == "sole_force")

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 
 __all__ = ["Spread", "read_rows", "spread", "value_of"]
 

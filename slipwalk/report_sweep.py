@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 from slipwalk.report_common import FigureFile, Report, read_json
 from slipwalk.report_html import column_header, table
 from slipwalk.report_spread import read_rows, spread, value_of

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 from slipwalk.report_common import (
     FEET,
     BoolArray,
@@ -103,8 +103,8 @@ def _yaw(q: FloatArray) -> FloatArray:
 
 def _patch_rects(settings: Any) -> list[Any]:
     """The floor's patches (explicit, then generated) for the figures."""
-    from sim.floor_layout import all_patches
     from slipwalk.report_figures import PatchRect
+    from slipwalk.sim.floor_layout import all_patches
 
     return [
         PatchRect(r.x_min, r.x_max, r.y_min, r.y_max, r.mu, r.patch)
@@ -297,9 +297,9 @@ def write_walk(
             p,
             "top_view",
             "Top view of the course: the base floor and its patches coloured by mu (config.toml "
-            "[floor], generated cells rebuilt with sim.floor_layout.all_patches); the base path "
-            "(base_position) and the CoM path (com_position); a sole rectangle (robot's foot "
-            "size) at each touch-down (<foot>.sole_position at the first tick of each stance, "
+            "[floor], generated cells rebuilt with slipwalk.sim.floor_layout.all_patches); the "
+            "base path (base_position) and the CoM path (com_position); a sole rectangle (robot's "
+            "foot size) at each touch-down (<foot>.sole_position at the first tick of each stance, "
             "rotated by the base yaw from base_orientation: the foot's own yaw is not logged), "
             "coloured by the worst predicted state of that stance (the state at the landing tick "
             "itself is always no_slip: the predictor is not in contact yet), hatched when the "

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from slipwalk.config import config_section, setting
+from slipwalk.core.config import config_section, setting
 
 __all__ = ["RunConfig"]
 

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
 from slipwalk.outputs import write_text_atomic
 
 __all__ = ["Column", "RunLogWriter", "read_run_log", "read_schema"]

@@ -8,17 +8,17 @@ robot, a floor, a gait, sensors and the rest, then override what they need.
 
 from __future__ import annotations
 
-from controller.config import ControllerConfig
-from controller.gait_config import GaitConfig
-from controller.reactions_config import ReactionsConfig
-from estimation.config import EstimatorConfig, LogConfig
-from estimation.state_config import AttitudeConfig, ComEstimatorConfig
-from sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
-from slipwalk.config import config_section, setting
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.reactions_config import ReactionsConfig
+from slipwalk.core.config import config_section, setting
+from slipwalk.core.errors import FieldError
 from slipwalk.course_config import CourseConfig
-from slipwalk.errors import FieldError
+from slipwalk.estimation.config import EstimatorConfig, LogConfig
+from slipwalk.estimation.state_config import AttitudeConfig, ComEstimatorConfig
 from slipwalk.metrics_config import MetricsConfig
 from slipwalk.run_config import RunConfig
+from slipwalk.sim.config import FloorConfig, RobotConfig, SensorsConfig, SimConfig
 
 __all__ = ["Settings"]
 

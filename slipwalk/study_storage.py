@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 
 __all__ = [
     "SCHEMES",

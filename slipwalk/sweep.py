@@ -42,9 +42,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from slipwalk.config import describe_keys, load_config, parse_override, to_mapping, toml_value
+from slipwalk.core.config import describe_keys, load_config, parse_override, to_mapping, toml_value
+from slipwalk.core.errors import ConfigError, UserError
 from slipwalk.course import apply_mu
-from slipwalk.errors import ConfigError, UserError
 from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, run_jobs

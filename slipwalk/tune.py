@@ -93,8 +93,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from slipwalk.config import dump_toml, load_config, parse_override
-from slipwalk.errors import ConfigError, SlipwalkError, UserError
+from slipwalk.core.config import dump_toml, load_config, parse_override
+from slipwalk.core.errors import ConfigError, SlipwalkError, UserError
 from slipwalk.executor_config import LOCAL, ExecutorConfig
 from slipwalk.outputs import prepare_out_dir, write_json, write_text_atomic
 from slipwalk.parallel_runs import METRIC_FIELDS, RunJob, run_jobs
@@ -1135,7 +1135,7 @@ def tune(
         storage=storage or "",
         executor=executor,
     )
-    from slipwalk.config import to_mapping
+    from slipwalk.core.config import to_mapping
 
     record: dict[str, Any] = {
         "study": study_name,

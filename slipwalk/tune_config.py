@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slipwalk.config import config_section, load_config, setting
-from slipwalk.errors import FieldError
+from slipwalk.core.config import config_section, load_config, setting
+from slipwalk.core.errors import FieldError
 
 __all__ = ["DEFAULT_PARAMS", "TuneConfig", "TuneFile", "TuneParam", "load_tune_config"]
 
@@ -117,7 +117,7 @@ def load_tune_config(path: str | Path | None, overrides: tuple[str, ...] = ()) -
     """The ``[tune]`` table of ``path`` (None: the defaults), with ``tune.key=value`` overrides.
 
     Raises:
-        slipwalk.errors.ConfigError: unknown key, wrong type, out-of-range value.
-        slipwalk.errors.InputFileError: the file is missing.
+        slipwalk.core.errors.ConfigError: unknown key, wrong type, out-of-range value.
+        slipwalk.core.errors.InputFileError: the file is missing.
     """
     return load_config(TuneFile, path, overrides).tune

@@ -6,7 +6,7 @@ sampled from the 1 kHz log of ``DIR/log/``):
 * the robot: the visual geometry of its URDF (``DIR/urdf/``), loaded by pinocchio's
   :class:`~pinocchio.visualize.MeshcatVisualizer` and placed every frame by pinocchio's
   kinematics at the logged (ground-truth) base pose and joint positions;
-* the floor: every rectangle of :func:`sim.floor_layout.floor_rectangles` (patches and the
+* the floor: every rectangle of :func:`slipwalk.sim.floor_layout.floor_rectangles` (patches and the
   base floor around them) as a box whose top face is at z = 0, coloured by its friction
   coefficient with :func:`mu_color` (pale ice blue at mu = 0, through blue and grey, to brown
   at mu >= 1);
@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.errors import FieldError, InputFileError, UserError
+from slipwalk.core.errors import FieldError, InputFileError, UserError
 from slipwalk.settings import Settings
 
 __all__ = [
@@ -289,10 +289,10 @@ def load_walk(
             or has no rows.
         ConfigError: the configuration is invalid.
     """
-    from controller.robot_model import FOOT_NAMES
-    from sim.robot import describe_robot
-    from slipwalk.config import load_config
+    from slipwalk.controller.robot_model import FOOT_NAMES
+    from slipwalk.core.config import load_config
     from slipwalk.runlog import SCHEMA, read_run_log
+    from slipwalk.sim.robot import describe_robot
 
     root = Path(folder)
     if not root.is_dir():
@@ -926,7 +926,7 @@ def _draw_floor(vis: Any, walk: WalkReplay) -> list[float]:
     """Every floor rectangle as a box, top face at z = 0; returns their mu."""
     import meshcat.geometry as mg
 
-    from sim.floor_layout import floor_rectangles
+    from slipwalk.sim.floor_layout import floor_rectangles
 
     floor = walk.settings.floor
     rects = floor_rectangles(floor)

@@ -21,16 +21,16 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from controller.footsteps import (
+from slipwalk.closed_loop import ClosedLoop
+from slipwalk.controller.footsteps import (
     FootstepPlan,
     PlannedStep,
     convex_hull,
     signed_distance_inside_polygon,
 )
-from controller.robot_model import FOOT_NAMES, RobotModel
-from controller.walker import WalkerOutput
-from controller.wbc import friction_cone_rows
-from slipwalk.closed_loop import ClosedLoop
+from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.walker import WalkerOutput
+from slipwalk.controller.wbc import friction_cone_rows
 from slipwalk.metrics import mask_runs
 from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
 from slipwalk.progress import ProgressBar
@@ -673,11 +673,11 @@ def slide_friction_reading(
     more than ``min_normal_force`` (N) before any fall, the friction magnitude the predictor
     takes from the ankle sensors, :math:`|F_f| / F_N` with :math:`F_f = F_t - m_f \ddot p`
     (Eq. 5) and, with ``torsion_radius > 0``, the sole's torsion added on its limit surface
-    (:mod:`estimation.torsion`), divided by the floor's true coefficient there; median,
+    (:mod:`slipwalk.estimation.torsion`), divided by the floor's true coefficient there; median,
     quartiles and the number of ticks. A sliding sole is on its limit surface, so 1 is a
     perfect reading; forces only, a sole that turns as it slides reads below 1.
     """
-    from estimation.torsion import corner_torsion_radius
+    from slipwalk.estimation.torsion import corner_torsion_radius
 
     n = len(log["t"])
     fell = np.flatnonzero(log["fell"])

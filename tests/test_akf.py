@@ -15,8 +15,10 @@ import numpy.typing as npt
 import pytest
 from scipy.linalg import expm
 
-from estimation.akf import AdaptiveKalmanFilter
-from estimation.lipm import (
+from slipwalk.core.config import from_mapping
+from slipwalk.core.errors import ConfigError, FieldError
+from slipwalk.estimation.akf import AdaptiveKalmanFilter
+from slipwalk.estimation.lipm import (
     ComStateEstimator,
     base_position_velocity,
     com_acceleration_from_imu,
@@ -24,9 +26,7 @@ from estimation.lipm import (
     lipm_matrices,
     zmp_from_contacts,
 )
-from estimation.state_config import ComEstimatorConfig
-from slipwalk.config import from_mapping
-from slipwalk.errors import ConfigError, FieldError
+from slipwalk.estimation.state_config import ComEstimatorConfig
 
 FloatArray = npt.NDArray[np.float64]
 

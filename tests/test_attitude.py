@@ -15,7 +15,8 @@ import numpy.typing as npt
 import pytest
 from scipy.spatial.transform import Rotation
 
-from estimation.attitude import (
+from slipwalk.core.errors import FieldError
+from slipwalk.estimation.attitude import (
     AttitudeEstimator,
     GravityKalmanFilter,
     QuaternionEKF,
@@ -26,8 +27,7 @@ from estimation.attitude import (
     roll_pitch_yaw_from_quaternion,
     roll_pitch_yaw_from_rotation_matrix,
 )
-from estimation.state_config import AttitudeConfig
-from slipwalk.errors import FieldError
+from slipwalk.estimation.state_config import AttitudeConfig
 
 FloatArray = npt.NDArray[np.float64]
 

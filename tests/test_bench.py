@@ -14,14 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.config import ControllerConfig
-from controller.robot_model import RobotModel
-from controller.wbc import QpTasks, WholeBodyQP
-from sim.config import RobotConfig
-from sim.robot import describe_robot
 from slipwalk.benchmarks import ExportedQp, bench_qp_backends, export_qp, split_inequalities
 from slipwalk.cli import main
 from slipwalk.commands.bench import format_report
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.wbc import QpTasks, WholeBodyQP
+from slipwalk.sim.config import RobotConfig
+from slipwalk.sim.robot import describe_robot
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "configs" / "scenarios" / "default.toml"

@@ -23,9 +23,9 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from estimation.replay import LABELS
 from slipwalk.cli import main
-from slipwalk.config import describe_keys, dump_toml, load_config, to_mapping
+from slipwalk.core.config import describe_keys, dump_toml, load_config, to_mapping
+from slipwalk.estimation.replay import LABELS
 from slipwalk.settings import Settings
 from slipwalk.tune import pareto_figure
 

@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.robot_model import RobotModel
-from controller.state_estimator import BaseStateEstimator
-from estimation.attitude import AttitudeEstimator
-from estimation.state_config import AttitudeConfig
-from sim.config import RobotConfig
-from sim.robot import describe_robot
-from slipwalk.config import load_config
-from slipwalk.errors import ConfigError
+from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.state_estimator import BaseStateEstimator
+from slipwalk.core.config import load_config
+from slipwalk.core.errors import ConfigError
+from slipwalk.estimation.attitude import AttitudeEstimator
+from slipwalk.estimation.state_config import AttitudeConfig
 from slipwalk.settings import Settings
+from slipwalk.sim.config import RobotConfig
+from slipwalk.sim.robot import describe_robot
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,8 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from estimation.config import EstimatorConfig, FrictionPrior
-from slipwalk.config import (
+from slipwalk.core.config import (
     describe_keys,
     dump_toml,
     from_mapping,
@@ -19,7 +18,8 @@ from slipwalk.config import (
     parse_override,
     to_mapping,
 )
-from slipwalk.errors import ConfigError, FieldError, InputFileError
+from slipwalk.core.errors import ConfigError, FieldError, InputFileError
+from slipwalk.estimation.config import EstimatorConfig, FrictionPrior
 from slipwalk.settings import Settings
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from slipwalk.config import load_config
+from slipwalk.core.config import load_config
+from slipwalk.core.errors import UserError
 from slipwalk.course import course_summary, mu_crit, parse_seeds, run_course
-from slipwalk.errors import UserError
 from slipwalk.settings import Settings
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "scenarios"

@@ -10,11 +10,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from controller.robot_model import FOOT_NAMES
-from estimation.contact_force_model import ContactForceModel
-from estimation.filtered_dynamics import FilteredDynamicsForce, FirstOrderFilter
 from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
-from slipwalk.config import load_config
+from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.core.config import load_config
+from slipwalk.estimation.contact_force_model import ContactForceModel
+from slipwalk.estimation.filtered_dynamics import FilteredDynamicsForce, FirstOrderFilter
 from slipwalk.settings import Settings
 
 CUTOFF = 60.0  # rad/s
@@ -121,8 +121,8 @@ def test_reset_forgets_the_history() -> None:
 
 @pytest.fixture(scope="module")
 def free_flyer(tmp_path_factory: pytest.TempPathFactory) -> pin.Model:
-    from sim.config import RobotConfig
-    from sim.robot import describe_robot
+    from slipwalk.sim.config import RobotConfig
+    from slipwalk.sim.robot import describe_robot
 
     d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
     return pin.buildModelFromUrdf(str(d.urdf_path), pin.JointModelFreeFlyer())

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.footsteps import (
+from slipwalk.controller.footsteps import (
     Footstep,
     FootstepPlan,
     FootstepPlanError,
@@ -18,8 +18,8 @@ from controller.footsteps import (
     signed_distance_inside_polygon,
     support_polygon_in_world,
 )
-from controller.gait_config import GaitConfig, load_gait_config
-from slipwalk.errors import ConfigError, FieldError
+from slipwalk.controller.gait_config import GaitConfig, load_gait_config
+from slipwalk.core.errors import ConfigError, FieldError
 
 GAITS = Path(__file__).resolve().parents[1] / "configs" / "gaits"
 LEFT = Footstep("left", 0.0, 0.095, 0.0)

@@ -14,10 +14,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from estimation.config import EstimatorConfig, FrictionPrior
-from estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
-from estimation.slip_predictor import FootSlipPredictor, predict_batch
-from estimation.synthetic import SyntheticFoot, simulate_foot
+from slipwalk.estimation.config import EstimatorConfig, FrictionPrior
+from slipwalk.estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
+from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch
+from slipwalk.estimation.synthetic import SyntheticFoot, simulate_foot
 
 NO, TENDS, SLIP = (int(s) for s in SlipState)
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from controller.friction_probe import FrictionProbe
-from controller.reactions_config import ProbeConfig
+from slipwalk.controller.friction_probe import FrictionProbe
+from slipwalk.controller.reactions_config import ProbeConfig
 
 DT = 1e-3
 CFG = ProbeConfig(enabled=True, ratio=0.2, settle_time=0.03, ramp_time=0.02, hold_time=0.01)

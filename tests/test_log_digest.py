@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.config import load_config
+from slipwalk.core.config import load_config
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
 from slipwalk.walk_run import run_walk

@@ -21,8 +21,8 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from slipwalk.config import from_mapping
-from slipwalk.errors import ConfigError, FieldError, LogFormatError
+from slipwalk.core.config import from_mapping
+from slipwalk.core.errors import ConfigError, FieldError, LogFormatError
 from slipwalk.metrics import (
     FEET,
     REQUIRED_COLUMNS,

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from slipwalk.cli import main
-from slipwalk.errors import OutputDirError
+from slipwalk.core.errors import OutputDirError
 from slipwalk.outputs import claim_out_dir, detect_run, write_json, write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent

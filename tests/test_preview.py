@@ -11,16 +11,16 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from controller.footsteps import Footstep
-from controller.gait_config import GaitConfig
-from controller.preview import (
+from slipwalk.controller.footsteps import Footstep
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.preview import (
     ComState,
     PreviewController,
     PreviewError,
     PreviewGains,
     cart_table_matrices,
 )
-from controller.walk_pattern import WalkPattern
+from slipwalk.controller.walk_pattern import WalkPattern
 
 Z_C = 0.78  # m, CoM height of the SURALP-like biped
 G = 9.81  # m/s^2

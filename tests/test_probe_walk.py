@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from slipwalk.closed_loop import ClosedLoop
-from slipwalk.config import load_config
+from slipwalk.core.config import load_config
 from slipwalk.course import apply_mu
 from slipwalk.settings import Settings
 

@@ -24,7 +24,7 @@ import pytest
 from services import free_port, ray_head
 
 from slipwalk.cli import main
-from slipwalk.config import load_config
+from slipwalk.core.config import load_config
 from slipwalk.course import run_course
 from slipwalk.executor_config import ExecutorConfig
 from slipwalk.settings import Settings

@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.footsteps import Footstep
-from controller.gait_config import GaitConfig
-from controller.reactions import FootEstimate, SlipReactions
-from controller.reactions_config import ReactionsConfig, TighteningConfig
-from controller.walk_pattern import WalkPattern
+from slipwalk.controller.footsteps import Footstep
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.reactions import FootEstimate, SlipReactions
+from slipwalk.controller.reactions_config import ReactionsConfig, TighteningConfig
+from slipwalk.controller.walk_pattern import WalkPattern
 
 DT = 0.001
 

@@ -21,17 +21,17 @@ import matplotlib.image
 import numpy as np
 import pytest
 
-from sim.config import PatchConfig
 from slipwalk.cli import main
-from slipwalk.config import dump_toml, to_mapping
+from slipwalk.core.config import dump_toml, to_mapping
+from slipwalk.core.errors import InputFileError
 from slipwalk.course import CSV_FIELDS, course_summary
-from slipwalk.errors import InputFileError
 from slipwalk.metrics import compute_metrics
 from slipwalk.outputs import write_json
 from slipwalk.report import Report, detect_output, write_report
 from slipwalk.report_figures import FIGURE_SIZES_PX
 from slipwalk.runlog import RunLogWriter
 from slipwalk.settings import Settings
+from slipwalk.sim.config import PatchConfig
 from slipwalk.walk_run import log_columns
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from sim.bench import bench_physics_step, robot_config
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
+from slipwalk.sim.bench import bench_physics_step, robot_config
 
 
 def test_bench_biped() -> None:
@@ -17,5 +17,5 @@ def test_bench_biped() -> None:
 
 
 def test_unknown_robot_is_a_clear_error() -> None:
-    with pytest.raises(InputFileError, match=r"known: .*suralp"):
+    with pytest.raises(InputFileError, match=r"shipped: .*suralp"):
         robot_config("nao")

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from sim.config import (
+from slipwalk.core.config import config_section, load_config, setting
+from slipwalk.core.errors import ConfigError, FieldError
+from slipwalk.sim.config import (
     BipedConfig,
     FloorConfig,
     FloorGeneratorConfig,
@@ -18,9 +20,7 @@ from sim.config import (
     SensorsConfig,
     SimConfig,
 )
-from sim.floor_layout import all_patches, floor_rectangles, generate_patches
-from slipwalk.config import config_section, load_config, setting
-from slipwalk.errors import ConfigError, FieldError
+from slipwalk.sim.floor_layout import all_patches, floor_rectangles, generate_patches
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
@@ -112,7 +112,7 @@ def test_patch_over_the_generated_region_is_an_error() -> None:
 
 
 def test_sensor_tuple_of_wrong_length_names_the_channel() -> None:
-    from slipwalk.config import from_mapping
+    from slipwalk.core.config import from_mapping
 
     with pytest.raises(ConfigError) as info:
         from_mapping(

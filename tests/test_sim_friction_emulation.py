@@ -9,9 +9,9 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from sim.config import FloorConfig, StaticFrictionConfig
-from sim.floor import build_floor, set_lateral_friction
-from sim.friction_emulation import StaticFrictionEmulation
+from slipwalk.sim.config import FloorConfig, StaticFrictionConfig
+from slipwalk.sim.floor import build_floor, set_lateral_friction
+from slipwalk.sim.friction_emulation import StaticFrictionEmulation
 
 DT = 0.001
 MASS = 10.0  # kg
@@ -20,7 +20,7 @@ G = 9.81
 
 def _contact_force_on(cid: int, box: int) -> np.ndarray:
     """Total contact force on ``box`` (N), from the unfiltered contact list (engine order:
-    the force on body A is N n + f1 d1 + f2 d2, see sim.world)."""
+    the force on body A is N n + f1 d1 + f2 d2, see slipwalk.sim.world)."""
     f = np.zeros(3)
     for cp in pb.getContactPoints(physicsClientId=cid):
         s = 1.0 if cp[1] == box else -1.0

@@ -10,10 +10,10 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from sim import vec3
-from sim.config import ChannelConfig, FaultConfig, SensorsConfig
-from sim.sensor_bank import ChannelSpec, SensorBank
-from sim.sensors import SensorSuite, ankle_wrench_from_reaction, sole_point_weights
+from slipwalk.sim import vec3
+from slipwalk.sim.config import ChannelConfig, FaultConfig, SensorsConfig
+from slipwalk.sim.sensor_bank import ChannelSpec, SensorBank
+from slipwalk.sim.sensors import SensorSuite, ankle_wrench_from_reaction, sole_point_weights
 
 DT = 0.001
 

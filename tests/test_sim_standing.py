@@ -5,7 +5,7 @@ ground-truth contact wrench; pushed sideways on a mu = 0.1 patch its feet slide 
 The controller is written here, on purpose outside ``sim``: joint PD around the standing
 pose plus gravity compensation from pinocchio, with the robot's weight shared equally by the
 two soles (tau = g(q) - J_L^T f - J_R^T f, f = (0, 0, m g / 2), base assumed level). It reads
-only the :class:`~sim.readings.SensorReading`.
+only the :class:`~slipwalk.sim.readings.SensorReading`.
 """
 
 from __future__ import annotations
@@ -16,17 +16,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.config import (
+from slipwalk.core.errors import InputFileError
+from slipwalk.sim.config import (
     FloorConfig,
     PatchConfig,
     RobotConfig,
     SensorsConfig,
     SimConfig,
 )
-from sim.readings import SensorReading
-from sim.robot import RobotDescription
-from sim.world import World
-from slipwalk.errors import InputFileError
+from slipwalk.sim.readings import SensorReading
+from slipwalk.sim.robot import RobotDescription
+from slipwalk.sim.world import World
 
 G = 9.81
 # The biped's joint PD, per leg joint (hip yaw, roll, pitch, knee, ankle pitch, roll). The
@@ -66,7 +66,7 @@ class StandController:
 
 def _expected_ankle_wrench(world: World, truth_foot: object, i: int) -> np.ndarray:
     """What a still foot's ankle sensor should read: contact wrench minus the foot's weight,
-    moved to the ankle and expressed in the foot frame (sim.readings sign convention)."""
+    moved to the ankle and expressed in the foot frame (slipwalk.sim.readings sign convention)."""
     import pybullet as pb
 
     d = world.description
@@ -197,7 +197,7 @@ def test_feet_slide_at_the_patch_coefficient_when_pushed_sideways() -> None:
 
 
 def _talos_config() -> RobotConfig:
-    from sim.bench import robot_config
+    from slipwalk.sim.bench import robot_config
 
     return robot_config("talos")  # configs/robots/talos.toml
 

@@ -11,9 +11,9 @@ import pinocchio as pin
 import pybullet as pb
 import pytest
 
-from sim.config import BipedConfig, RobotConfig
-from sim.robot import describe_robot
-from sim.urdf import biped_urdf, write_urdf
+from slipwalk.sim.config import BipedConfig, RobotConfig
+from slipwalk.sim.robot import describe_robot
+from slipwalk.sim.urdf import biped_urdf, write_urdf
 
 # FK distances are exact up to float rounding of the printed URDF (9 significant digits).
 LENGTH_TOL = 1e-9

@@ -14,7 +14,8 @@ import pinocchio as pin
 import pybullet as pb
 import pytest
 
-from sim.config import (
+from slipwalk.core.config import from_mapping
+from slipwalk.sim.config import (
     ChannelConfig,
     FaultConfig,
     FloorConfig,
@@ -23,10 +24,9 @@ from sim.config import (
     SensorsConfig,
     SimConfig,
 )
-from sim.errors import TorqueInputError, UnknownLinkError, WorldClosedError
-from sim.readings import GroundTruth, SensorReading
-from sim.world import World
-from slipwalk.config import from_mapping
+from slipwalk.sim.errors import TorqueInputError, UnknownLinkError, WorldClosedError
+from slipwalk.sim.readings import GroundTruth, SensorReading
+from slipwalk.sim.world import World
 
 G = 9.81
 IDEAL = SensorsConfig.ideal()
@@ -229,7 +229,7 @@ def test_different_seeds_differ_in_sensor_noise() -> None:
 
 
 def test_emulation_reports_static_and_applied_mu() -> None:
-    from sim.config import StaticFrictionConfig
+    from slipwalk.sim.config import StaticFrictionConfig
 
     floor = FloorConfig(
         mu=0.4, static_friction=StaticFrictionConfig(enabled=True, static_ratio=1.5)

@@ -18,16 +18,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.footsteps import Footstep, FootstepPlan, signed_distance_inside_polygon
-from controller.gait_config import GaitConfig
-from controller.preview import PreviewGains
-from controller.reactions_config import (
+from slipwalk.controller.footsteps import Footstep, FootstepPlan, signed_distance_inside_polygon
+from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.preview import PreviewGains
+from slipwalk.controller.reactions_config import (
     GovernorConfig,
     PlanCheckConfig,
     ReactionsConfig,
     load_reactions_config,
 )
-from controller.slip_governor import (
+from slipwalk.controller.slip_governor import (
     FrictionDemand,
     GovernorError,
     PlanCheck,
@@ -37,8 +37,8 @@ from controller.slip_governor import (
     gait_scale,
     required_friction,
 )
-from controller.walk_pattern import PatternSample, WalkPattern
-from slipwalk.errors import ConfigError, FieldError
+from slipwalk.controller.walk_pattern import PatternSample, WalkPattern
+from slipwalk.core.errors import ConfigError, FieldError
 
 REACTIONS = Path(__file__).resolve().parents[1] / "configs" / "reactions"
 LEFT = Footstep("left", 0.0, 0.095, 0.0)
@@ -409,7 +409,7 @@ def test_ceiling_caps_the_release_and_rebase_restores_the_bookkeeping() -> None:
 def test_changes_are_logged_rate_limited_and_recorded(caplog: pytest.LogCaptureFixture) -> None:
     config = GovernorConfig(attack_interval=0.1, log_interval=5.0, sigma_min=0.05)
     governor = SlipGovernor(_plan(30), config)
-    with caplog.at_level(logging.INFO, logger="controller.slip_governor"):
+    with caplog.at_level(logging.INFO, logger="slipwalk.controller.slip_governor"):
         _drive(governor, _tick(2.0), _tick(9.0), _episode(_tick(3.0), _tick(4.0)))
     infos = [r for r in caplog.records if r.levelno == logging.INFO]
     changes = governor.history

@@ -17,7 +17,7 @@ from test_tune import PATCH, SPACE, Walks, _tune, walks  # noqa: F401 - the fixt
 
 from slipwalk import tune as tune_module
 from slipwalk.cli import main
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 from slipwalk.study_storage import check_storage_url, shown_url, sqlalchemy_url
 from slipwalk.tune import TuneSetup, _work
 

@@ -16,7 +16,7 @@ import pytest
 
 from slipwalk import parallel_runs
 from slipwalk.cli import main
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.sweep import GridAxis, parse_grid, run_name, sweep
 

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from controller.footsteps import Footstep
-from controller.swing import SwingError, SwingSample, SwingTrajectory
+from slipwalk.controller.footsteps import Footstep
+from slipwalk.controller.swing import SwingError, SwingSample, SwingTrajectory
 
 T0, T1 = 1.0, 1.72  # s, lift-off and touch-down
 CLEARANCE = 0.05  # m

@@ -1,4 +1,4 @@
-"""The sole's torsion and its friction radius (estimation.torsion), and how the slip
+"""The sole's torsion and its friction radius (slipwalk.estimation.torsion), and how the slip
 predictor counts the friction a turning sole spends.
 
 * The centre of pressure and the torsion about it against a wrench built from known parts.
@@ -17,10 +17,10 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from estimation.config import EstimatorConfig, FrictionPrior
-from estimation.slip_predictor import FootSlipPredictor, predict_batch
-from estimation.torsion import centre_of_pressure, corner_torsion_radius, sole_torsion
-from slipwalk.errors import FieldError
+from slipwalk.core.errors import FieldError
+from slipwalk.estimation.config import EstimatorConfig, FrictionPrior
+from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch
+from slipwalk.estimation.torsion import centre_of_pressure, corner_torsion_radius, sole_torsion
 
 A, B = 0.12, 0.075  # half sizes of the SURALP-like sole (m)
 # A prior far above the slides' coefficients: Step 5 (Eq. 58) can only lower F_c, so the

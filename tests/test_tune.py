@@ -19,8 +19,8 @@ import pytest
 
 from slipwalk import parallel_runs
 from slipwalk.cli import main
-from slipwalk.config import load_config
-from slipwalk.errors import UserError
+from slipwalk.core.config import load_config
+from slipwalk.core.errors import UserError
 from slipwalk.outputs import prepare_out_dir, write_json
 from slipwalk.settings import Settings
 from slipwalk.tune import (

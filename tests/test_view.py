@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim.config import FloorConfig, PatchConfig, RobotConfig
-from sim.robot import describe_robot
 from slipwalk.cli import main
-from slipwalk.config import dump_toml, to_mapping
-from slipwalk.errors import FieldError, InputFileError
+from slipwalk.core.config import dump_toml, to_mapping
+from slipwalk.core.errors import FieldError, InputFileError
 from slipwalk.runlog import RunLogWriter
 from slipwalk.settings import Settings
+from slipwalk.sim.config import FloorConfig, PatchConfig, RobotConfig
+from slipwalk.sim.robot import describe_robot
 from slipwalk.viewer import (
     STATE_COLORS,
     MeshcatServer,

@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from controller.footsteps import FootstepPlan
-from controller.robot_model import FOOT_NAMES
 from slipwalk.cli import main
 from slipwalk.closed_loop import ClosedLoop
-from slipwalk.config import load_config
+from slipwalk.controller.footsteps import FootstepPlan
+from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.core.config import load_config
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
 from slipwalk.walk_run import (
@@ -43,7 +43,7 @@ def _final_midpoint(settings: Settings, log: dict) -> np.ndarray:
     """Where the plan puts the midpoint of the feet at the end, from the logged start."""
     left = log["left.sole_position"][0]
     right = log["right.sole_position"][0]
-    from controller.footsteps import Footstep
+    from slipwalk.controller.footsteps import Footstep
 
     plan = FootstepPlan.from_gait(
         settings.gait,
@@ -387,7 +387,7 @@ def test_invalid_sensor_samples_are_counted_per_channel(short_walk, tmp_path: Pa
 def test_a_plan_that_leaves_the_floor_is_found(overrides: tuple[str, ...], off: bool) -> None:
     """The first planned step whose sole lands partly off the floor, among those the run
     reaches (its duration, its goal)."""
-    from controller.footsteps import Footstep
+    from slipwalk.controller.footsteps import Footstep
     from slipwalk.walk_run import first_step_off_floor
 
     settings = load_config(Settings, SCENARIOS / "default.toml", list(overrides))
@@ -451,9 +451,9 @@ def test_slide_reading_is_what_the_predictor_takes_from_a_slide(radius: float, m
     is, tick by tick, the Coulomb estimate that the slip predictor itself takes from a one-tick
     slip of that sample (Step 5, Eq. 58, from a prior above it), divided by mu; ticks in double
     support, unloaded, not sliding or after the fall are left out."""
-    from estimation.config import EstimatorConfig, FrictionPrior
-    from estimation.slip_predictor import FootSlipPredictor
-    from estimation.torsion import corner_torsion_radius, sole_torsion
+    from slipwalk.estimation.config import EstimatorConfig, FrictionPrior
+    from slipwalk.estimation.slip_predictor import FootSlipPredictor
+    from slipwalk.estimation.torsion import corner_torsion_radius, sole_torsion
 
     rng = np.random.default_rng(17)
     n, mu = 40, 0.08

@@ -9,16 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller.footsteps import (
+from slipwalk.controller.footsteps import (
     Footstep,
     FootstepPlan,
     FootstepPlanError,
     signed_distance_inside_polygon,
 )
-from controller.gait_config import GaitConfig, load_gait_config
-from controller.preview import PreviewGains
-from controller.walk_pattern import PatternSample, WalkPattern, WalkPatternError
-from controller.zmp_reference import ZmpReference
+from slipwalk.controller.gait_config import GaitConfig, load_gait_config
+from slipwalk.controller.preview import PreviewGains
+from slipwalk.controller.walk_pattern import PatternSample, WalkPattern, WalkPatternError
+from slipwalk.controller.zmp_reference import ZmpReference
 
 GAITS = Path(__file__).resolve().parents[1] / "configs" / "gaits"
 LEFT = Footstep("left", 0.0, 0.095, 0.0)

@@ -13,11 +13,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from controller.config import ControllerConfig
-from controller.robot_model import RobotModel
-from controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows, internal_force_pair
-from sim.config import RobotConfig
-from sim.robot import describe_robot
+from slipwalk.controller.config import ControllerConfig
+from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows, internal_force_pair
+from slipwalk.sim.config import RobotConfig
+from slipwalk.sim.robot import describe_robot
 
 G = 9.81
 

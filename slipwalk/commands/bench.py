@@ -313,7 +313,7 @@ def format_report(results: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace, settings: Settings) -> int:
     from slipwalk import benchmarks
-    from slipwalk.errors import UserError
+    from slipwalk.core.errors import UserError
 
     suites = [s.strip() for s in args.only.split(",") if s.strip()]
     for s in suites:

@@ -1,13 +1,15 @@
-"""``slipwalk config``: show the resolved configuration, or every key with unit and default."""
+"""``slipwalk config``: the resolved configuration, every key with unit and default, or the
+shipped configurations."""
 
 from __future__ import annotations
 
 import argparse
 
-from slipwalk.config import describe_keys, dump_toml, to_mapping
+from slipwalk.core.config import describe_keys, dump_toml, to_mapping
+from slipwalk.core.config_files import shipped_config_dir, shipped_configs
 from slipwalk.settings import Settings
 
-__all__ = ["add_parser", "keys_markdown", "run"]
+__all__ = ["add_parser", "keys_markdown", "run", "shipped_text"]
 
 
 def keys_markdown() -> str:
@@ -28,19 +30,39 @@ def keys_markdown() -> str:
     return "\n".join(lines)
 
 
+def shipped_text() -> str:
+    """The shipped configurations, a line per folder: what ``--config NAME`` and ``course NAME``
+    (scenarios) and ``--space NAME`` (tune) find from any working folder."""
+    lines = [f"shipped configurations ({shipped_config_dir()}):"]
+    for folder, names in shipped_configs().items():
+        lines.append(f"  {folder}: {', '.join(names)}")
+    return "\n".join(lines)
+
+
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser(
         "config",
         parents=[common],
-        help="print the resolved configuration (or --keys: every key with unit and default)",
+        help=(
+            "print the resolved configuration (--keys: every key with unit and default; "
+            "--list: the shipped configurations)"
+        ),
     )
-    p.add_argument("--keys", action="store_true", help="list every key as a Markdown table")
+    show = p.add_mutually_exclusive_group()
+    show.add_argument("--keys", action="store_true", help="list every key as a Markdown table")
+    show.add_argument(
+        "--list",
+        action="store_true",
+        help="list the shipped configurations (scenarios by name: --config NAME, course NAME)",
+    )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace, settings: Settings) -> int:
     if args.keys:
         print(keys_markdown())  # noqa: T201
+    elif args.list:
+        print(shipped_text())  # noqa: T201
     else:
         print(dump_toml(to_mapping(settings)), end="")  # noqa: T201
     return 0

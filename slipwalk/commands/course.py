@@ -6,27 +6,17 @@ import argparse
 from pathlib import Path
 
 from slipwalk.commands.executor_options import add_executor_options, executor_from_args
-from slipwalk.errors import InputFileError, UserError
+from slipwalk.core.config_files import find_config
+from slipwalk.core.errors import UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "resolve_scenario", "run"]
 
-SCENARIOS = Path("configs") / "scenarios"
-
 
 def resolve_scenario(name: str) -> Path:
-    """A scenario name (``patch_course``) or a path to a TOML file."""
-    path = Path(name)
-    if path.suffix == ".toml" or path.exists():
-        return path
-    candidate = SCENARIOS / f"{name}.toml"
-    if not candidate.is_file():
-        known = sorted(p.stem for p in SCENARIOS.glob("*.toml")) if SCENARIOS.is_dir() else []
-        raise InputFileError(
-            str(candidate), f"no scenario {name!r} (known: {', '.join(known) or 'none'})"
-        )
-    return candidate
+    """A scenario: a path to a TOML file, or the name of a shipped one (``patch_course``)."""
+    return find_config(name, "scenarios")
 
 
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

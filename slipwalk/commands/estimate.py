@@ -6,9 +6,9 @@ import argparse
 import logging
 import math
 
-from estimation.replay import read_log, summarize, write_estimates_csv
-from estimation.slip_predictor import predict_batch
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
+from slipwalk.estimation.replay import read_log, summarize, write_estimates_csv
+from slipwalk.estimation.slip_predictor import predict_batch
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir, write_json, write_resolved_config
 from slipwalk.settings import Settings
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from estimation.synthetic import SyntheticFoot, simulate_foot
-from slipwalk.errors import InputFileError
+from slipwalk.core.errors import InputFileError
+from slipwalk.estimation.synthetic import SyntheticFoot, simulate_foot
 from slipwalk.outputs import write_text_atomic
 from slipwalk.settings import Settings
 

@@ -6,13 +6,13 @@ import argparse
 from typing import Any
 
 from slipwalk.commands.executor_options import add_executor_options, executor_from_args
-from slipwalk.errors import UserError
+from slipwalk.core.errors import UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "run"]
 
-DEFAULT_SCENARIO = "configs/scenarios/default.toml"
+DEFAULT_SCENARIO = "default"  # the shipped configs/scenarios/default.toml
 
 
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

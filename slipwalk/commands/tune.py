@@ -6,7 +6,8 @@ import argparse
 from typing import Any
 
 from slipwalk.commands.executor_options import add_executor_options, executor_from_args
-from slipwalk.errors import UserError
+from slipwalk.core.config_files import find_config
+from slipwalk.core.errors import UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
@@ -68,7 +69,11 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
         "several machines",
     )
     add_executor_options(p)
-    p.add_argument("--space", metavar="FILE", help="search space, a [tune] TOML file")
+    p.add_argument(
+        "--space",
+        metavar="FILE",
+        help="search space: a [tune] TOML file, or a shipped one's name (configs/tune/)",
+    )
     p.add_argument(
         "--false-alarms-limit",
         type=float,
@@ -130,7 +135,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
         )
     if args.jobs < 0:
         raise UserError(f"--jobs {args.jobs}: 0 (in the trial's process) or more processes")
-    space = load_tune_config(args.space)
+    space = load_tune_config(None if args.space is None else find_config(args.space, "tune"))
     if args.false_alarms_limit is not None:
         if not args.false_alarms_limit >= 0.0:
             raise UserError(f"--false-alarms-limit {args.false_alarms_limit}: a number >= 0")

@@ -8,7 +8,7 @@ import signal
 import time
 from pathlib import Path
 
-from slipwalk.errors import FieldError, UserError
+from slipwalk.core.errors import FieldError, UserError
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "run"]

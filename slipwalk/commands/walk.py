@@ -7,13 +7,13 @@ import dataclasses
 import os
 import sys
 
-from slipwalk.errors import FieldError, UserError
+from slipwalk.core.errors import FieldError, UserError
 from slipwalk.outputs import OVERWRITE_HELP, claim_out_dir
 from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "check_display", "print_summary", "run"]
 
-DEFAULT_SCENARIO = "configs/scenarios/default.toml"
+DEFAULT_SCENARIO = "default"  # the shipped configs/scenarios/default.toml
 
 
 def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser) -> None:

@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal, TypeVar, dataclass_transform, get_args, get_origin
 
-from slipwalk.errors import ConfigError, FieldError, InputFileError
+from slipwalk.core.errors import ConfigError, FieldError, InputFileError
 
 __all__ = [
     "config_section",
