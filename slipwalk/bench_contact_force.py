@@ -51,7 +51,7 @@ def bench_contact_force(
     from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
 
     loop = ClosedLoop(settings, urdf_dir=urdf_dir)
-    loop.track_base_acceleration = True  # read below for the IMU version
+    loop.stack.track_base_acceleration = True  # read below for the IMU version
     try:
         d = loop.description
         model = robot_model_of(d)
@@ -77,12 +77,12 @@ def bench_contact_force(
             f_truth_state = from_truth.update(q, v)
             us_full.append((time.perf_counter() - t0) * 1e6)
             # The controller's model holds the estimated state and its M, h of this tick.
-            wm = loop.walker.model
+            wm = loop.stack.walker.model
             t0 = time.perf_counter()
             f_estimated_state = from_estimate.update_from_terms(wm.q, wm.M[:3], wm.h[:3], wm.v)
             us_terms.append((time.perf_counter() - t0) * 1e6)
             f_imu = from_imu.update_from_terms(
-                wm.q, wm.M[:3], wm.h[:3], wm.v, loop.base_acceleration_in_world
+                wm.q, wm.M[:3], wm.h[:3], wm.v, loop.stack.base_acceleration_in_world
             )
             f_true = truth_filter.update(
                 truth.feet[0].force_in_world + truth.feet[1].force_in_world

@@ -86,12 +86,12 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
     us = {name: np.zeros(n) for name in STAGES}
     whole = np.zeros(n)
     control = np.zeros(n)
-    columns = log_columns(len(loop.predictors[0].axis_names), loop.description.n_joints)
+    columns = log_columns(len(loop.stack.predictors[0].axis_names), loop.description.n_joints)
     perf = time.perf_counter
     try:
         with RunLogWriter(out_dir / "log", columns, settings.run.flush_every) as writer:
             rows = TickLogger(loop, writer)
-            world, walker = loop.world, loop.walker
+            world, walker = loop.world, loop.stack.walker
             for k in range(n):
                 t = loop.reading.time
                 t0 = perf()
@@ -106,8 +106,8 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
                 us["physics"][k] = physics
                 us["sensor_read"][k] = read
                 us["world_other"][k] = loop.physics_us - physics - read
-                us["base_estimator"][k] = loop.base_us
-                us["predictor"][k] = loop.predictor_us
+                us["base_estimator"][k] = loop.stack.base_us
+                us["predictor"][k] = loop.stack.predictor_us
                 us["model"][k] = walker.model_us
                 us["pattern"][k] = walker.pattern_us
                 us["reactions"][k] = walker.reactions_us

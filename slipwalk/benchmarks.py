@@ -386,7 +386,7 @@ def record_walk(
         n_stance = np.zeros(n, dtype=np.int64)
         ok = np.zeros(n, dtype=np.bool_)
         snapshots: dict[str, WalkSnapshot] = {}
-        plan = loop.walker.pattern.plan
+        plan = loop.stack.walker.pattern.plan
         initial_feet = (plan.initial_foot("left"), plan.initial_foot("right"))
         wall = 0.0
         k = 0
@@ -406,7 +406,7 @@ def record_walk(
             k += 1
             name = _snapshot_name(out.pattern, out.stance, set(snapshots)) if out.qp.ok else ""
             if name:
-                snapshots[name] = _take_snapshot(name, loop.walker, out)
+                snapshots[name] = _take_snapshot(name, loop.stack.walker, out)
                 if stop_after_snapshots and len(snapshots) == 2:
                     break
         return WalkRecord(

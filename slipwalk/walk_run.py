@@ -224,7 +224,7 @@ class TickLogger:
         b["stance_count"][k] = len(out.stance)
         b["step_index"][k] = out.pattern.step_index
         b["finished"][k] = out.pattern.finished
-        reactions = loop.walker.reactions
+        reactions = loop.stack.walker.reactions
         b["sigma"][k] = 1.0 if reactions is None else reactions.sigma
         b["base_position"][k] = truth.base_position_in_world
         b["base_orientation"][k] = truth.base_orientation_in_world
@@ -232,11 +232,11 @@ class TickLogger:
         b["com_position"][k] = truth.com_position_in_world
         b["com_velocity"][k] = truth.com_velocity_in_world
         b["joint_positions"][k] = truth.joint_positions
-        base, com_filter = loop.base, loop.com_estimator
+        base, com_filter = loop.stack.base, loop.stack.com_estimator
         b["est_base_position"][k] = base.position_in_world
         b["est_base_velocity"][k] = base.linear_velocity_in_world
         b["est_base_orientation"][k] = base.quaternion_xyzw
-        b["odometry_base_velocity"][k] = loop.estimator.velocity
+        b["odometry_base_velocity"][k] = loop.stack.estimator.velocity
         if com_filter is not None:
             b["com_filter_position"][k] = com_filter.com_position
             b["com_filter_velocity"][k] = com_filter.com_velocity
@@ -286,7 +286,7 @@ class TickLogger:
             p = ft.sole_position_in_world
             c["sole_position"][k] = p
             c["patch"][k] = _patch_index(self.patches, float(p[0]), float(p[1]))
-            pred = loop.predictors[i]
+            pred = loop.stack.predictors[i]
             c["est_contact"][k] = pred.contact
             c["slip_detected"][k] = pred.slip_detected
             c["state"][k] = pred.state
@@ -359,7 +359,7 @@ def _duration(settings: Settings, loop: ClosedLoop) -> tuple[float, bool]:
     """(simulated time to run, whether it ends when the walk finishes)."""
     if settings.run.duration > 0.0:
         return settings.run.duration, False
-    plan = loop.walker.pattern.plan
+    plan = loop.stack.walker.pattern.plan
     return plan.t_end + settings.run.settle_time, True
 
 
@@ -416,10 +416,10 @@ def run_walk(
     out = prepare_out_dir(out_dir)
     write_resolved_config(out, settings, "walk")
     loop = ClosedLoop(settings, gui=gui, urdf_dir=out / "urdf")
-    n_axes = len(loop.predictors[0].axis_names)
+    n_axes = len(loop.stack.predictors[0].axis_names)
     duration, _ = _duration(settings, loop)
     off = first_step_off_floor(
-        settings, loop.walker.pattern.plan, duration, loop.description.sole_size
+        settings, loop.stack.walker.pattern.plan, duration, loop.description.sole_size
     )
     if off is not None:
         logger.warning(
@@ -477,15 +477,15 @@ def run_walk(
         finally:
             bar.close()
             wall = time.perf_counter() - wall0
-            qp_failures = loop.walker.qp.failures
-            reactions = loop.walker.reactions
+            qp_failures = loop.stack.walker.qp.failures
+            reactions = loop.stack.walker.reactions
             counts: dict[str, Any] = {
                 "mode": settings.reactions.mode,
                 "slip_reactions": 0 if reactions is None else reactions.slip_reactions,
                 "plan_checks": 0 if reactions is None else reactions.plan_checks,
                 "plan_stops": 0 if reactions is None else reactions.stops,
             }
-            invalid = loop.invalid_samples()
+            invalid = loop.stack.invalid_samples()
             counts["invalid_samples"] = invalid
             counts["invalid_samples_total"] = int(sum(invalid.values()))
             probe = None if reactions is None else reactions.probe

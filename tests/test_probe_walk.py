@@ -40,14 +40,17 @@ def test_on_a_good_floor_every_probe_holds(tmp_path: Path) -> None:
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
     try:
         slid = _tick(loop, 2.2)
-        assert loop.walker.reactions is not None and loop.walker.reactions.probe is not None
-        records = loop.walker.reactions.probe.records
+        assert (
+            loop.stack.walker.reactions is not None
+            and loop.stack.walker.reactions.probe is not None
+        )
+        records = loop.stack.walker.reactions.probe.records
         assert records, "no probe in the first steps"
         assert all(r.outcome == "held" for r in records), records
         ratio = settings.reactions.probe.ratio
         assert all(r.ratio_reached == pytest.approx(ratio) for r in records)
         assert slid < 1e-3
-        assert loop.walker.reactions.sigma == 1.0
+        assert loop.stack.walker.reactions.sigma == 1.0
     finally:
         loop.close()
 
@@ -60,7 +63,7 @@ def test_the_first_foot_on_a_slippery_patch_slips_under_its_probe(tmp_path: Path
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
     try:
         slid = _tick(loop, 3.9)  # the first foothold on the patch is taken at about 3.65 s
-        reactions = loop.walker.reactions
+        reactions = loop.stack.walker.reactions
         assert reactions is not None and reactions.probe is not None
         records = reactions.probe.records
         on_good_floor = [r for r in records if r.t_start < 3.5]
@@ -68,7 +71,7 @@ def test_the_first_foot_on_a_slippery_patch_slips_under_its_probe(tmp_path: Path
         assert on_good_floor and all(r.outcome == "held" for r in on_good_floor)
         assert on_patch and on_patch[0].outcome == "slipped", records
         ratio = settings.reactions.probe.ratio
-        predictor = loop.predictors[0 if on_patch[0].foot == "left" else 1]
+        predictor = loop.stack.predictors[0 if on_patch[0].foot == "left" else 1]
         mu_c = min(axis.f_c for axis in predictor.axes)
         assert mu_patch - 0.01 <= mu_c < ratio, mu_c
         assert slid < 0.01

@@ -221,11 +221,11 @@ def test_the_predictor_gets_its_detector_inputs_in_the_loop(tmp_path: Path, dete
     try:
         for _ in range(1500):
             loop.tick()
-            for i, p in enumerate(loop.predictors):
+            for i, p in enumerate(loop.stack.predictors):
                 contact[i] += p.valid and p.contact
     finally:
         loop.close()
-    for i, p in enumerate(loop.predictors):
+    for i, p in enumerate(loop.stack.predictors):
         assert p.samples == 1500
         # Only the sensors' own faults (dropouts, spikes to NaN) may invalidate a sample.
         assert p.invalid_count < 0.02 * p.samples
@@ -257,7 +257,7 @@ def test_section_4_3_forces_from_the_model_stand_in_for_the_ankle_sensor(
             loaded = [ft.in_contact for ft in truth.feet]
             if k > 300 and sum(loaded) == 1:
                 i = loaded.index(True)
-                model = loop.predictor_wrenches[i]
+                model = loop.stack.predictor_wrenches[i]
                 sensor = loop.reading.ankle_wrench_in_foot[i]
                 normal.append(abs(model[2] - sensor[2]))
                 tangential.append(float(np.hypot(*(model[:2] - sensor[:2]))))
@@ -266,7 +266,7 @@ def test_section_4_3_forces_from_the_model_stand_in_for_the_ankle_sensor(
     assert len(normal) > 300
     assert np.median(normal) < 0.03 * weight
     assert np.median(tangential) < 0.03 * weight
-    for p in loop.predictors:
+    for p in loop.stack.predictors:
         assert p.invalid_count < 0.02 * p.samples
 
 
