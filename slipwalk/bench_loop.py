@@ -23,7 +23,9 @@ into a temporary folder) while every tick's stages are timed with ``time.perf_co
 The whole step is the control tick plus the physics step plus the log row. Reported: its
 median, p99 and maximum, its ratio to ``stepSimulation`` (totals over the walk, and per-tick
 medians), each stage's share of the whole, and the control tick's median, p99, maximum and
-the ticks over 5 ms.
+the ticks over 5 ms. After the walk, the metrics of its log
+(:func:`~slipwalk.walk_run.walk_metrics`, what ``metrics.json`` holds) are timed too, per
+tick of the log.
 """
 
 from __future__ import annotations
@@ -76,8 +78,8 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
         ValueError: ``seconds`` is not positive.
     """
     from slipwalk.closed_loop import ClosedLoop
-    from slipwalk.runlog import RunLogWriter
-    from slipwalk.walk_run import TickLogger, log_columns
+    from slipwalk.runlog import RunLogWriter, read_run_log
+    from slipwalk.walk_run import TickLogger, log_columns, walk_metrics
 
     if not seconds > 0.0:
         raise ValueError(f"seconds must be > 0, got {seconds}")
@@ -119,6 +121,10 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
     finally:
         loop.close()
     total = float(whole.sum())
+    log = read_run_log(out_dir / "log")
+    t0 = perf()
+    walk_metrics(log, settings, wall_seconds=total * 1e-6, qp_failures=0)
+    metrics_us_per_tick = (perf() - t0) * 1e6 / len(log["t"])
     physics_total = float(us["physics"].sum())
     return {
         "walk_s": n * settings.sim.dt_physics,
@@ -133,4 +139,5 @@ def bench_loop(settings: Settings, out_dir: Path, seconds: float = LOOP_SECONDS)
         "stage_share": {s: float(us[s].sum()) / total for s in STAGES},
         "stage_us_median": {s: float(np.median(us[s])) for s in STAGES},
         "real_time_factor": n * settings.sim.dt_physics / (total * 1e-6),
+        "metrics_us_per_tick": metrics_us_per_tick,
     }

@@ -16,12 +16,11 @@ import pytest
 
 from slipwalk.benchmarks import ExportedQp, bench_qp_backends, export_qp, split_inequalities
 from slipwalk.cli import main
+from slipwalk.closed_loop import robot_model_of
 from slipwalk.commands.bench import format_report
 from slipwalk.controller.config import ControllerConfig
-from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.wbc import QpTasks, WholeBodyQP
-from slipwalk.sim.config import RobotConfig
-from slipwalk.sim.robot import describe_robot
+from slipwalk.sim.robot import RobotDescription
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "configs" / "scenarios" / "default.toml"
@@ -43,16 +42,10 @@ def test_split_inequalities_keeps_the_feasible_set() -> None:
 
 
 @pytest.fixture(scope="module")
-def standing_qp(tmp_path_factory: pytest.TempPathFactory) -> ExportedQp:
+def standing_qp(biped: RobotDescription) -> ExportedQp:
     """The double-support QP of the biped standing with its soles on z = 0."""
-    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
-    m = RobotModel(
-        str(d.urdf_path),
-        d.joint_names,
-        sole_length=d.sole_size[0],
-        sole_width=d.sole_size[1],
-        torque_limits=d.torque_limits,
-    )
+    d = biped
+    m = robot_model_of(d)
     zeros = np.zeros(3)
     quat = np.array([0.0, 0.0, 0.0, 1.0])
     q, v = m.pack_state(
@@ -155,13 +148,17 @@ def test_quick_full_bench_reports_every_suite(tmp_path: Path) -> None:
     assert 0.0 < c["control_tick_us"]["median"] <= c["control_tick_us"]["p99"]
     assert math.isfinite(c["real_time_factor"]) and c["real_time_factor"] > 0.0
     dyn = data["placo"]["dynamics"]
-    for key in ("single_support", "double_support"):
+    # The torques of the same recorded state: in single support the two formulations have
+    # one solution (they agree to 0.0012 N m); in double support the load split between the
+    # feet depends on each one's regularization and friction model (placo's box on the net
+    # force, our cones at the corners; 0.73 N m). A wrong frame, sign or term of either
+    # dynamics would be several N m in single support.
+    bounds = {"single_support": 0.01, "double_support": 2.0}
+    for key, bound in bounds.items():
         e = dyn[key]
         assert "error" not in e, e
         assert e["placo_success"] and e["ours_ok"]
-        # Different contact models and regularizations (controller/placo_dynamics.py): a
-        # loose bound, a gross mismatch of frames or units would be hundreds of N m.
-        assert e["torque_max_abs_difference_nm"] < 30.0, e
+        assert e["torque_max_abs_difference_nm"] < bound, e
     assert set(dyn["ratio_ours_over_placo"]) >= {"single_support", "double_support", "target"}
     wpg = data["placo"]["walk_pattern"]
     assert "error" not in wpg, wpg
@@ -204,5 +201,6 @@ def test_quick_loop_suite_splits_the_whole_step_into_its_stages(tmp_path: Path) 
     assert sum(share.values()) == pytest.approx(1.0, abs=1e-9)
     assert c["ratio_whole_to_physics_total"] == pytest.approx(1.0 / share["physics"])
     assert share["log"] > 0.0 and share["qp_solve"] > 0.0 and share["sensor_read"] > 0.0
+    assert c["metrics_us_per_tick"] > 0.0  # the walk's metrics were computed and timed
     w = c["whole_step_us"]
     assert c["physics_step_us"]["median"] < w["median"] <= w["p99"] <= w["max"]

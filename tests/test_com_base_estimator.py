@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from slipwalk.closed_loop import robot_model_of
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.state_estimator import BaseStateEstimator
 from slipwalk.core.config import load_config
@@ -16,22 +17,15 @@ from slipwalk.core.errors import ConfigError
 from slipwalk.estimation.attitude import AttitudeEstimator
 from slipwalk.estimation.state_config import AttitudeConfig
 from slipwalk.settings import Settings
-from slipwalk.sim.config import RobotConfig
-from slipwalk.sim.robot import describe_robot
+from slipwalk.sim.robot import RobotDescription
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
-def standing(tmp_path_factory: pytest.TempPathFactory) -> tuple[RobotModel, np.ndarray]:
-    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
-    model = RobotModel(
-        str(d.urdf_path),
-        d.joint_names,
-        sole_length=d.sole_size[0],
-        sole_width=d.sole_size[1],
-        torque_limits=d.torque_limits,
-    )
+def standing(biped: RobotDescription) -> tuple[RobotModel, np.ndarray]:
+    d = biped
+    model = robot_model_of(d)
     return model, np.array(d.standing_joint_positions)
 
 

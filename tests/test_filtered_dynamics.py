@@ -16,6 +16,7 @@ from slipwalk.core.config import load_config
 from slipwalk.estimation.contact_force_model import ContactForceModel
 from slipwalk.estimation.filtered_dynamics import FilteredDynamicsForce, FirstOrderFilter
 from slipwalk.settings import Settings
+from slipwalk.sim.robot import RobotDescription
 
 CUTOFF = 60.0  # rad/s
 
@@ -120,12 +121,8 @@ def test_reset_forgets_the_history() -> None:
 
 
 @pytest.fixture(scope="module")
-def free_flyer(tmp_path_factory: pytest.TempPathFactory) -> pin.Model:
-    from slipwalk.sim.config import RobotConfig
-    from slipwalk.sim.robot import describe_robot
-
-    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
-    return pin.buildModelFromUrdf(str(d.urdf_path), pin.JointModelFreeFlyer())
+def free_flyer(biped: RobotDescription) -> pin.Model:
+    return pin.buildModelFromUrdf(str(biped.urdf_path), pin.JointModelFreeFlyer())
 
 
 def _accelerating_base(model: pin.Model, blind_velocity: bool) -> dict[str, np.ndarray]:

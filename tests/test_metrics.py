@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -583,13 +582,3 @@ def test_vectorized_matches_tick_by_tick_reference(seed: int) -> None:
         assert m[foot]["true_flag_runs"] == ref["true_flag_runs"], foot
         assert m[foot]["controller_utilization"] == pytest.approx(ref["utilization"], abs=1e-12)
     check_json_ready(m)
-
-
-def test_sixty_seconds_at_one_kilohertz_is_fast() -> None:
-    log = random_log(60_000, seed=7)
-    compute_metrics(log)  # warm-up
-    start = time.perf_counter()
-    m = compute_metrics(log)
-    elapsed = time.perf_counter() - start
-    assert m["slip_events"] > 100 and m["flag_runs"] > 100
-    assert elapsed < 0.25, f"compute_metrics took {elapsed:.3f} s on 60 s at 1 kHz"

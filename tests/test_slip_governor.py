@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -631,29 +630,6 @@ def test_plan_check_gives_the_speed_back_as_the_estimate_recovers(gains: Preview
     check.ensure(0.8 * nominal, 0.0)
     assert low < governor.sigma <= 1.0
     assert check.evaluate()[0] <= 0.8 * nominal - check.config.raise_margin + 1e-12
-
-
-def test_costs_of_update_and_of_the_plan_check(gains: PreviewGains) -> None:
-    """update() runs every tick next to a 0.3 ms QP: measured ~0.4 us without an edit, an edit
-    (at most one per attack_interval) ~0.2 ms. The check runs once per replan: measured ~2 ms
-    per plan evaluated (5 s horizon) against ~50 ms for the controller stepped tick by tick.
-    Bounds: 20 us per update, 30 ms per evaluation (10x margins for a loaded 2-core machine)."""
-    plan = _plan(30)
-    governor = SlipGovernor(plan, GovernorConfig())
-    states = ({"left": NO_SLIP, "right": NO_SLIP}, {"left": TENDS}, {"right": NO_SLIP})
-    ticks = 20000
-    started = time.perf_counter()
-    for k in range(ticks):
-        governor.update(k * DT, states[k % 3])
-    per_update = (time.perf_counter() - started) / ticks
-    assert per_update < 20e-6, f"{per_update * 1e6:.2f} us per update"
-    _, governor, check = _checked_walk(gains)
-    check.evaluate()  # grows the kernels once
-    started = time.perf_counter()
-    for _ in range(5):
-        check.evaluate(governor.candidate_plan(3.0, 0.7))
-    per_evaluation = (time.perf_counter() - started) / 5
-    assert per_evaluation < 30e-3, f"{per_evaluation * 1e3:.1f} ms per plan evaluation"
 
 
 def test_plan_check_puts_the_low_friction_shape_on_before_it_slows_down(

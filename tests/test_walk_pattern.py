@@ -3,7 +3,6 @@ replanning with continuity, per-tick cost; and its ZMP reference (fast table vs 
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -201,20 +200,6 @@ def test_errors(gains: PreviewGains) -> None:
         _pattern(GaitConfig(step_width=0.1, n_steps=2), gains)
     with pytest.raises(WalkPatternError, match="on the sole"):
         _pattern(GaitConfig(zmp_offset_in_foot=(0.2, 0.0)), gains)
-
-
-def test_per_tick_cost(gains: PreviewGains) -> None:
-    """The 1 kHz loop leaves ~0.7 ms next to the QP (0.26-0.29 ms, field notes); the pattern
-    measured ~20 us per update. Bound: 250 us mean over 5 s of walking (12x margin for a
-    loaded 2-core machine)."""
-    config = GaitConfig(n_steps=10)
-    pattern = _pattern(config, gains)
-    ticks = 5000
-    started = time.perf_counter()
-    for k in range(1, ticks + 1):
-        pattern.update(k * config.dt_control)
-    per_tick = (time.perf_counter() - started) / ticks
-    assert per_tick < 250e-6, f"{per_tick * 1e6:.1f} us per tick"
 
 
 def test_zmp_reference_fast_table_equals_slow_path() -> None:

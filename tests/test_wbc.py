@@ -13,24 +13,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from slipwalk.closed_loop import robot_model_of
 from slipwalk.controller.config import ControllerConfig
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.wbc import QpTasks, WholeBodyQP, friction_cone_rows, internal_force_pair
-from slipwalk.sim.config import RobotConfig
-from slipwalk.sim.robot import describe_robot
+from slipwalk.sim.robot import RobotDescription
 
 G = 9.81
 
 
-def _standing_model(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
-    d = describe_robot(RobotConfig(), tmp_path_factory.mktemp("urdf"))
-    m = RobotModel(
-        str(d.urdf_path),
-        d.joint_names,
-        sole_length=d.sole_size[0],
-        sole_width=d.sole_size[1],
-        torque_limits=d.torque_limits,
-    )
+def _standing_model(biped: RobotDescription) -> RobotModel:
+    d = biped
+    m = robot_model_of(d)
     zeros = np.zeros(3)
     q, v = m.pack_state(
         zeros,
@@ -47,15 +41,15 @@ def _standing_model(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
 
 
 @pytest.fixture(scope="module")
-def standing(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
-    return _standing_model(tmp_path_factory)
+def standing(biped: RobotDescription) -> RobotModel:
+    return _standing_model(biped)
 
 
 @pytest.fixture(scope="module")
-def stepped(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+def stepped(biped: RobotDescription) -> RobotModel:
     """The standing robot with the legs moved in pitch and roll (feet neither abreast nor
     coplanar): a state where a pair along a wrong line would carry a net moment."""
-    m = _standing_model(tmp_path_factory)
+    m = _standing_model(biped)
     rng = np.random.default_rng(7)
     q = m.q.copy()
     q[7:] += rng.normal(0.0, 0.08, m.n_joints)

@@ -128,6 +128,8 @@ def _loop(c: dict[str, Any]) -> list[str]:
             f"{name} {_num(100 * share, '{:.0f}')} %"
             for name, share in sorted(c["stage_share"].items(), key=lambda kv: -kv[1])
         ),
+        f"  the walk's metrics after it: {_num(c['metrics_us_per_tick'], '{:.1f}')} us per tick "
+        "of its log",
     ]
     return lines
 
