@@ -11,7 +11,7 @@ from typing import Literal
 
 from slipwalk.core.config import config_section, setting
 
-__all__ = ["ControllerConfig", "QpConfig", "TaskGains"]
+__all__ = ["ContactConfig", "ControllerConfig", "QpConfig", "TaskGains"]
 
 
 @config_section
@@ -67,6 +67,34 @@ class QpConfig:
         doc="after a failed solve, hold the last good torques for this many ticks, then fall "
         "back to gravity compensation with joint damping",
         ge=0,
+    )
+
+
+@config_section
+class ContactConfig:
+    """When a foot is a stance foot of the QP (the walker's contact decision)."""
+
+    contact_force: float = setting(
+        50.0,
+        unit="N",
+        doc="ankle sensor load above which a foot is in contact (and counts in the measured ZMP)",
+        gt=0.0,
+    )
+    touchdown_timeout: float = setting(
+        0.15,
+        unit="s",
+        doc="a foot planned on the ground is a stance foot after this long even unloaded",
+        ge=0.0,
+    )
+    early_touchdown: float = setting(
+        0.85,
+        unit="1",
+        doc="share of a swing after which a loaded swing foot is accepted as a stance foot",
+        ge=0.0,
+        le=1.0,
+    )
+    landing_speed: float = setting(
+        0.05, unit="m/s", doc="descent of a foot that is late to touch down", gt=0.0
     )
 
 
@@ -151,3 +179,6 @@ class ControllerConfig:
         gt=0.0,
     )
     qp: QpConfig = setting(default_factory=QpConfig, unit="-", doc="solver settings")
+    contact: ContactConfig = setting(
+        default_factory=ContactConfig, unit="-", doc="the walker's contact decision"
+    )

@@ -57,12 +57,12 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.core.errors import SlipwalkError
+from slipwalk.core.feet import FOOT_NAMES, SIDES, Side
 
 if TYPE_CHECKING:
     from slipwalk.controller.gait_config import GaitConfig
 
 __all__ = [
-    "SIDES",
     "Footstep",
     "FootstepPlan",
     "FootstepPlanError",
@@ -79,9 +79,7 @@ __all__ = [
     "wrap_angle",
 ]
 
-Side = Literal["left", "right"]
 PhaseName = Literal["double_support", "single_support"]
-SIDES: tuple[Side, Side] = ("left", "right")
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -124,7 +122,7 @@ class Footstep:
     yaw_in_world: float
 
     def __post_init__(self) -> None:
-        if self.side not in SIDES:
+        if self.side not in FOOT_NAMES:
             raise FootstepPlanError(f"Footstep side {self.side!r}: must be 'left' or 'right'")
         for name in ("x_in_world", "y_in_world", "yaw_in_world"):
             value = getattr(self, name)

@@ -38,7 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.controller.reactions_config import ProbeConfig
-from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.core.feet import FOOT_NAMES
 
 __all__ = ["FrictionProbe", "ProbeOutcome", "ProbeRecord"]
 

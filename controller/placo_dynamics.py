@@ -82,7 +82,7 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.controller.config import ControllerConfig
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.task_laws import (
     feet_mean_yaw,
     posture_acceleration,
@@ -92,6 +92,7 @@ from slipwalk.controller.task_laws import (
 from slipwalk.controller.walk_pattern import PatternSample
 from slipwalk.controller.wbc import QpResult, QpTasks, WholeBodyQP
 from slipwalk.core.errors import InputFileError, SlipwalkError
+from slipwalk.core.feet import FOOT_NAMES
 
 __all__ = [
     "DynamicsComparison",

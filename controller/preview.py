@@ -128,7 +128,7 @@ def _readonly(array: FloatArray) -> FloatArray:
 class PreviewGains:
     """Gains of the servo preview controller (see the module docstring); read-only arrays.
 
-    Build with :meth:`compute` (about 10 ms for N_L = 1600) and reuse: the gains depend on
+    Build with :meth:`compute` (a Riccati solve and N_L preview gains) and reuse: they depend on
     ``(dt, com_height, gravity, horizon, weights)`` only, not on the walk.
 
     Attributes:

@@ -41,9 +41,10 @@ import numpy as np
 from slipwalk.controller.friction_probe import FrictionProbe
 from slipwalk.controller.preview import ComState
 from slipwalk.controller.reactions_config import ReactionsConfig
-from slipwalk.controller.robot_model import FOOT_NAMES
 from slipwalk.controller.slip_governor import GovernorError, PlanCheck, SlipGovernor
 from slipwalk.controller.walk_pattern import WalkPattern
+from slipwalk.core.feet import FOOT_NAMES
+from slipwalk.estimation.friction_estimator import SlipState
 
 __all__ = ["FootEstimate", "SlipReactions"]
 
@@ -218,10 +219,10 @@ class SlipReactions:
         slow after a slippery patch. The plan check keeps the plan within the estimate.
         """
         if e.slip_detected:
-            return 2
-        if e.state == 1 and e.mu_c < self.mu_nominal - 1e-9:
-            return 1
-        return 0
+            return SlipState.SLIPPING
+        if e.state == SlipState.TENDS_TO_SLIP and e.mu_c < self.mu_nominal - 1e-9:
+            return SlipState.TENDS_TO_SLIP
+        return SlipState.NO_SLIP
 
     def _check(
         self, t: float, estimates: Mapping[str, FootEstimate], stance: tuple[str, ...]

@@ -22,11 +22,11 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from slipwalk.core.errors import InputFileError, UserError
+from slipwalk.core.feet import FOOT_NAMES
 
-__all__ = ["FOOT_NAMES", "FrameTerms", "RobotModel", "sole_corners"]
+__all__ = ["FrameTerms", "RobotModel", "sole_corners"]
 
 FloatArray = npt.NDArray[np.float64]
-FOOT_NAMES = ("left", "right")
 
 
 def sole_corners(length: float, width: float) -> FloatArray:

@@ -119,11 +119,12 @@ horizontal norm. The closed loop is linear and time-invariant, so the simulation
 as a free response plus FFT convolutions of the reference with the loop's impulse responses
 (:class:`FrictionDemand`), equal to the tick-by-tick
 :meth:`~slipwalk.controller.preview.PreviewController.step` (``method="direct"``) to ~3e-12 m/s^2
-and ~20x faster: about 2 ms for a 5 s horizon (ZMP reference sampling 0.8 ms, convolutions
-1.2 ms) against 50 ms; a candidate plan adds 0.3 ms (copy and edit). That is cheap at each
-replan (once a step, at a change of :math:`\sigma` or of the estimate), not every tick: a
-check that lowers :math:`\sigma` from 1 to 0.4 evaluates 7 plans, ~15 ms (up to 40 ms measured
-on a loaded 2-core machine): run it off the 1 kHz thread on a real robot.
+and more than an order of magnitude faster (the ZMP reference's sampling and two
+convolutions per plan, against a Python step per tick); a candidate plan adds a copy and an
+edit. That is cheap at each replan (once a step, at a change of :math:`\sigma` or of the
+estimate), not every tick: a check that lowers :math:`\sigma` from 1 to 0.4 evaluates 7
+plans, milliseconds in all: run it off the 1 kHz thread on a real robot (``slipwalk bench
+--only loop`` reports the reactions' stage, whose maximum is such a check).
 
 The window :math:`W` is by default :math:`[t + L, t + H]`: before :math:`t + L` the ZMP
 reference cannot change any more, and the CoM hardly answers an edit there (the preview gains
@@ -161,12 +162,14 @@ import numpy as np
 import numpy.typing as npt
 import scipy.signal
 
-from slipwalk.controller.footsteps import FootstepPlan, Side
+from slipwalk.controller.footsteps import FootstepPlan
 from slipwalk.controller.preview import ComState, PreviewController, PreviewGains
 from slipwalk.controller.reactions_config import GovernorConfig, PlanCheckConfig
 from slipwalk.controller.walk_pattern import WalkPattern
 from slipwalk.controller.zmp_reference import ZmpReference
 from slipwalk.core.errors import SlipwalkError
+from slipwalk.core.feet import SIDES, Side
+from slipwalk.estimation.friction_estimator import SlipState
 
 __all__ = [
     "ChangeCause",
@@ -194,7 +197,7 @@ VerdictAction = Literal["proceed", "reshaped", "slowed", "stop"]
 
 _TIME_TOLERANCE = 1e-9  # s: comparisons of times built from ticks
 _LENGTH_TOLERANCE = 1e-9  # m, rad: drift of a step vector from its nominal times the factor
-_SIDES: tuple[Side, Side] = ("left", "right")
+_TENDS, _SLIPPING = int(SlipState.TENDS_TO_SLIP), int(SlipState.SLIPPING)  # per-tick checks
 
 
 class GovernorError(SlipwalkError, ValueError):
@@ -302,7 +305,7 @@ def _copy_plan(plan: FootstepPlan) -> FootstepPlan:
         memo[id(step)] = step
         for foot in (step.liftoff, step.landing, step.stance):
             memo[id(foot)] = foot
-    for side in _SIDES:
+    for side in SIDES:
         for foot in (plan.initial_foot(side), plan.final_foot(side)):
             memo[id(foot)] = foot
     return copy.deepcopy(plan, memo)
@@ -344,10 +347,10 @@ class SlipGovernor:
     See the module docstring for the rules. Per tick call :meth:`update` with the slip state
     of each stance foot; the plan is edited in the same call when the level changes, and the
     :class:`~slipwalk.controller.walk_pattern.WalkPattern` that owns the plan picks the edit up at
-    its next update (which then rebuilds its ZMP table, ~0.1 ms).
+    its next update (which then rebuilds its ZMP table).
 
-    Cost: ~0.4 us per :meth:`update` without an edit (Python floats, no allocation); an edit
-    (at most one per ``attack_interval`` or ``release_interval``) ~0.2 ms for a 30-step plan.
+    Cost: an :meth:`update` without an edit is a few float operations, no allocation; an edit
+    (at most one per ``attack_interval`` or ``release_interval``) rewrites the future steps.
 
     Args:
         plan: The plan to slow down (``WalkPattern.plan``). Its current nominal single
@@ -507,28 +510,28 @@ class SlipGovernor:
         if state in ignored:
             state = 0
         if state:
-            if state != 1 and state != 2:
+            if state != _TENDS and state != _SLIPPING:
                 raise GovernorError(f"left foot state {state!r}: must be 0, 1 or 2 (SlipState)")
             flagged = True
             if self._since_left != self._since_left:  # nan: a new run
                 self._since_left = t
             if t - self._since_left >= self._trigger:
                 triggered = True
-                slipping = state == 2
+                slipping = state == _SLIPPING
         else:
             self._since_left = math.nan
         state = stance_states.get("right", 0)
         if state in ignored:
             state = 0
         if state:
-            if state != 1 and state != 2:
+            if state != _TENDS and state != _SLIPPING:
                 raise GovernorError(f"right foot state {state!r}: must be 0, 1 or 2 (SlipState)")
             flagged = True
             if self._since_right != self._since_right:
                 self._since_right = t
             if t - self._since_right >= self._trigger:
                 triggered = True
-                slipping = slipping or state == 2
+                slipping = slipping or state == _SLIPPING
         else:
             self._since_right = math.nan
 

@@ -33,13 +33,14 @@ import numpy.typing as npt
 
 from slipwalk.controller.com_base_estimator import ComBaseEstimator
 from slipwalk.controller.config import ControllerConfig
-from slipwalk.controller.footsteps import Footstep, Side
+from slipwalk.controller.footsteps import Footstep
 from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions import FootEstimate, SlipReactions
 from slipwalk.controller.reactions_config import ReactionsConfig
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.state_estimator import BaseStateEstimator, HoldLastValid
 from slipwalk.controller.walker import BaseState, Walker, WalkerOutput
+from slipwalk.core.feet import FOOT_NAMES, Side
 from slipwalk.estimation.attitude import AttitudeEstimator
 from slipwalk.estimation.config import EstimatorConfig
 from slipwalk.estimation.contact_force_model import ContactForceModel

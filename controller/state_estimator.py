@@ -53,8 +53,9 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.walker import BaseState
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.estimation.attitude import AttitudeEstimator
 
 __all__ = ["BaseStateEstimator", "HoldLastValid"]

@@ -41,8 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.controller.footsteps import Footstep, Side, wrap_angle
+from slipwalk.controller.footsteps import Footstep, wrap_angle
 from slipwalk.core.errors import SlipwalkError
+from slipwalk.core.feet import Side
 
 __all__ = ["SwingError", "SwingSample", "SwingTrajectory", "quintic_coefficients"]
 

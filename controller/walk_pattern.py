@@ -42,11 +42,9 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.controller.footsteps import (
-    SIDES,
     Footstep,
     FootstepPlan,
     PhaseName,
-    Side,
     feet_overlap,
     other_side,
     support_polygon_in_world,
@@ -56,6 +54,7 @@ from slipwalk.controller.preview import ComState, PreviewController, PreviewGain
 from slipwalk.controller.swing import SwingSample, SwingTrajectory
 from slipwalk.controller.zmp_reference import ZmpReference
 from slipwalk.core.errors import SlipwalkError
+from slipwalk.core.feet import SIDES, Side
 
 __all__ = ["FootTarget", "PatternSample", "WalkPattern", "WalkPatternError"]
 

@@ -5,11 +5,13 @@ Per tick, :meth:`Walker.step`:
 1. updates the rigid-body model at the estimated state (q, v);
 2. advances the :class:`~slipwalk.controller.walk_pattern.WalkPattern` (footsteps, Kajita preview
    control of the ZMP, swing trajectories);
-3. decides which feet are in contact: a foot is a stance foot of the QP when the plan has it
-   on the ground *and* its ankle sensor is loaded (``contact_force``), or when it has been
-   planned on the ground for longer than ``touchdown_timeout``; until then a late foot is
-   lowered at ``landing_speed`` over its landing point; a foot planned in the air is a swing
-   foot (early touch-downs are accepted in the last ``early_touchdown`` share of a swing);
+3. decides which feet are in contact (``[controller.contact]``): a foot is a stance foot of
+   the QP when the plan has it on the ground *and* its ankle sensor is loaded
+   (``contact_force``, 50 N: firmer than the predictor's ``estimator.contact_threshold``, 30
+   N, which only says when friction is estimated), or when it has been planned on the
+   ground for longer than ``touchdown_timeout``; until then a late foot is lowered at
+   ``landing_speed`` over its landing point; a foot planned in the air is a swing foot
+   (early touch-downs are accepted in the last ``early_touchdown`` share of a swing);
 4. turns the references into desired accelerations:
 
    * horizontal CoM by DCM feedback (the stabilizer): with
@@ -41,7 +43,7 @@ from slipwalk.controller.config import ControllerConfig
 from slipwalk.controller.footsteps import Footstep
 from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions import FootEstimate, SlipReactions
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.task_laws import (
     feet_mean_yaw,
     posture_acceleration,
@@ -50,6 +52,7 @@ from slipwalk.controller.task_laws import (
 )
 from slipwalk.controller.walk_pattern import PatternSample, WalkPattern
 from slipwalk.controller.wbc import QpResult, QpTasks, WholeBodyQP
+from slipwalk.core.feet import FOOT_NAMES
 
 __all__ = ["BaseState", "Walker", "WalkerOutput", "WalkerReading"]
 
@@ -125,13 +128,8 @@ class Walker:
         left_foot, right_foot: Initial sole poses in the world.
         standing_joint_positions: Posture reference (rad), model joint order.
         ankle_height: Height of the ankle F/T sensor above the sole (m), for the ZMP.
-        contact_force: Load of an ankle sensor above which a foot is in contact (N).
         initial_com_in_world: CoM (x, y) at rest at the start, default over the feet.
     """
-
-    touchdown_timeout = 0.15  # s a planned stance waits for the ankle sensor's load
-    early_touchdown = 0.85  # share of a swing after which a loaded foot is a stance foot
-    landing_speed = 0.05  # m/s, descent of a foot that is late to touch down
 
     def __init__(
         self,
@@ -143,7 +141,6 @@ class Walker:
         standing_joint_positions: npt.ArrayLike,
         *,
         ankle_height: float,
-        contact_force: float = 50.0,
         initial_com_in_world: npt.ArrayLike | None = None,
     ) -> None:
         self.model = model
@@ -160,7 +157,11 @@ class Walker:
         )
         self.q_posture = np.asarray(standing_joint_positions, dtype=np.float64).copy()
         self.ankle_height = ankle_height
-        self.contact_force = contact_force
+        contact = config.contact
+        self.contact_force = contact.contact_force  # N
+        self.touchdown_timeout = contact.touchdown_timeout  # s
+        self.early_touchdown = contact.early_touchdown  # share of the swing
+        self.landing_speed = contact.landing_speed  # m/s
         self.omega = math.sqrt(gait.gravity / gait.com_height)
         self._planned_since = {foot: 0.0 for foot in FOOT_NAMES}
         self._was_planned = {foot: True for foot in FOOT_NAMES}
@@ -253,7 +254,7 @@ class Walker:
         sample = self.pattern.update(reading.time)
         t2 = time.perf_counter()
         loads = reading.ankle_wrench_in_foot[:, 2]
-        if not np.isfinite(loads).all():  # (nan_to_num alone costs 15 us a tick)
+        if not np.isfinite(loads).all():  # (nan_to_num on every tick would cost more)
             loads = np.nan_to_num(loads, nan=0.0)
         self._stance = stance = self._contacts(sample, loads)
         self._measured_zmp(reading)

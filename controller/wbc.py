@@ -58,6 +58,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -65,9 +66,18 @@ import proxsuite
 from scipy.linalg import lapack
 
 from slipwalk.controller.config import ControllerConfig
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
+from slipwalk.core.feet import FOOT_NAMES
 
-__all__ = ["QpResult", "QpTasks", "WholeBodyQP", "friction_cone_rows", "internal_force_pair"]
+__all__ = [
+    "QpFallback",
+    "QpPath",
+    "QpResult",
+    "QpTasks",
+    "WholeBodyQP",
+    "friction_cone_rows",
+    "internal_force_pair",
+]
 
 logger = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
@@ -170,6 +180,13 @@ class QpTasks:
     internal_force: tuple[str, float, float] | None = None
 
 
+#: How a tick's torques were found: the equality-first optimum, ProxQP, or "" on a fallback.
+QpPath = Literal["", "equality", "proxqp"]
+#: The fallback command of a failed solve: "" when solved, the last good torques held, or
+#: gravity compensation with joint damping.
+QpFallback = Literal["", "hold", "gravity"]
+
+
 @dataclass
 class QpResult:
     """Outcome of one solve.
@@ -191,11 +208,11 @@ class QpResult:
     accelerations: FloatArray
     forces: dict[str, FloatArray]
     ok: bool
-    fallback: str
+    fallback: QpFallback
     iterations: int
     solve_us: float
     assemble_us: float
-    path: str = ""
+    path: QpPath = ""
 
 
 class _Structure:
@@ -380,6 +397,7 @@ class WholeBodyQP:
 
         equality = self._equality_optimum(st, f_ref) if cfg.qp.equality_first else None
         t2 = time.perf_counter()
+        path: QpPath
         if equality is not None:
             x, torques = equality
             path, iterations, ok = "equality", 0, True
@@ -573,6 +591,7 @@ class WholeBodyQP:
                 self.failures,
             )
             self._last_warning = now
+        kind: QpFallback
         if self._last_torques is not None and self._ticks_since_good <= (
             self.config.qp.fallback_hold_ticks
         ):

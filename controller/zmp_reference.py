@@ -33,7 +33,7 @@ on the control grid :math:`t_k = k \, dt` it is cached as one table, rebuilt whe
 changes (:attr:`slipwalk.controller.footsteps.FootstepPlan.version`) from the current tick on, so
 that the per-tick preview window :math:`p^{ref}(k), \dots, p^{ref}(k + N_L)` is a slice of that
 table: no evaluation at all. The table is a preallocated buffer of N_L + 1 + 1000 ticks that
-slides forward (about 0.1 ms every second of walking, and once per plan change). Off the
+slides forward (once a second of walking, and once per plan change). Off the
 grid, :meth:`ZmpReference.sample` evaluates the segments directly (vectorized, O(N log S));
 it is also the slow reference path the tests compare the table with.
 """
@@ -276,7 +276,7 @@ class ZmpReference:
         The table holds N_L + 1 + chunk consecutive ticks. When the plan has changed it is
         refilled from ``k``; when a window would run past its end it slides: the rows still
         needed move to the front and the next chunk is evaluated. Either costs
-        O(N_L + chunk), about 0.1 ms, once per plan change or per chunk of ticks.
+        O(N_L + chunk), once per plan change or per chunk of ticks.
         """
         table = self._table
         if self._table_version != self._plan.version or k < self._table_k0:

@@ -172,7 +172,7 @@ def _fast_init(cls: type[_T]) -> Callable[..., _T]:
 
     The dataclass ``__init__`` of a frozen class sets each field with
     ``object.__setattr__(self, name, value)``; this one calls the slots' own setters, about
-    twice as fast (1 to 3 us saved per object, four objects per tick).
+    twice as fast (four objects per tick).
     """
     fields = dataclasses.fields(cls)  # type: ignore[arg-type]
     for f in fields:

@@ -18,7 +18,7 @@ Physics set-up, each point checked against PyBullet's behaviour:
 * inertias are those of the URDF (``URDF_USE_INERTIA_FROM_FILE``); self-collision is off;
 * link states are read with ``computeForwardKinematics=1``: without it, the cached link poses
   after ``stepSimulation`` are those from before the step's integration while the base pose is
-  current (measured: 8e-5 m of CoM error on a swaying robot, 3 us saved);
+  current (measured: 8e-5 m of CoM error on a swaying robot);
 * contact forces are read from the unfiltered ``getContactPoints()``, whose body order is the
   engine's: the force on body A is N n + f1 d1 + f2 d2 (with a body filter PyBullet swaps A
   and B and the normal, not the friction directions, which flips the friction's sign).
@@ -86,8 +86,8 @@ class World:
         seed: Seed of the sensors' noise and faults.
         urdf_dir: Folder for the generated URDF (default: ``$TMPDIR/slipwalk-urdf``).
         reuse_buffers: Return the same arrays in every reading and ground truth, overwritten
-            in place by the next :meth:`step` (or :meth:`reset`), instead of new ones: about
-            20 us less per tick, but a reading or truth must be used or copied before the
+            in place by the next :meth:`step` (or :meth:`reset`), instead of new ones: fewer
+            allocations per tick, but a reading or truth must be used or copied before the
             next step. Default False: what a step returns stays valid.
 
     Attributes:

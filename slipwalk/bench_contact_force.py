@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.estimation.contact_force_model import ContactForceModel
 from slipwalk.estimation.filtered_dynamics import FirstOrderFilter
 from slipwalk.settings import Settings

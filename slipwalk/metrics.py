@@ -96,10 +96,10 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.core.errors import LogFormatError
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.metrics_config import MetricsConfig
 
 __all__ = [
-    "FEET",
     "FOOT_COLUMNS",
     "REQUIRED_COLUMNS",
     "TIME_TOLERANCE",
@@ -115,7 +115,6 @@ FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 IndexArray = npt.NDArray[np.intp]
 
-FEET: tuple[str, ...] = ("left", "right")
 """The feet, as the prefix of their columns."""
 
 FOOT_COLUMNS: tuple[str, ...] = (
@@ -134,7 +133,7 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
     "t",
     "fell",
     "base_position",
-    *(f"{foot}.{name}" for foot in FEET for name in FOOT_COLUMNS),
+    *(f"{foot}.{name}" for foot in FOOT_NAMES for name in FOOT_COLUMNS),
 )
 """Every column :func:`compute_metrics` reads."""
 
@@ -581,7 +580,7 @@ def _pool(tallies: Sequence[_Tally]) -> _Tally:
         for patch, (ok, total) in tally.lower_bound.items():
             ok0, total0 = pooled.lower_bound.get(patch, (0, 0))
             pooled.lower_bound[patch] = (ok0 + ok, total0 + total)
-    order = {foot: i for i, foot in enumerate(FEET)}
+    order = {foot: i for i, foot in enumerate(FOOT_NAMES)}
     pooled.events.sort(key=lambda e: (e.start_index, order.get(e.foot, len(order))))
     pooled.mu_errors.sort(key=lambda e: (e.time_s, order.get(e.foot, len(order))))
     return pooled
@@ -741,7 +740,7 @@ def compute_metrics(
     n = t.size
     fell = _bool_column(log, "fell", n, source)
     base = _float_column(log, "base_position", (n, 3), source, allow_nan=False)
-    feet = {foot: _read_foot(log, foot, n, source) for foot in FEET}
+    feet = {foot: _read_foot(log, foot, n, source) for foot in FOOT_NAMES}
 
     falls = np.flatnonzero(fell)
     n_walk = int(falls[0]) if falls.size else n

@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 
 from slipwalk.controller.reactions import FootEstimate
-from slipwalk.controller.robot_model import FOOT_NAMES
+from slipwalk.core.feet import FOOT_NAMES
+from slipwalk.estimation.friction_estimator import SlipState
 from slipwalk.sim.floor import Floor
 from slipwalk.sim.readings import GroundTruth
 
@@ -45,4 +46,8 @@ class OracleEstimates:
             sliding = ft.in_contact and ft.sliding_speed > self.slip_speed
             ratio = ft.friction_ratio if ft.in_contact else 0.0
             e.slip_detected = bool(sliding)
-            e.state = 2 if sliding else (1 if ratio > e.mu_suf else 0)
+            e.state = (
+                SlipState.SLIPPING
+                if sliding
+                else (SlipState.TENDS_TO_SLIP if ratio > e.mu_suf else SlipState.NO_SLIP)
+            )

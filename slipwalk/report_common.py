@@ -15,7 +15,6 @@ import numpy.typing as npt
 from slipwalk.core.errors import InputFileError
 
 __all__ = [
-    "FEET",
     "BoolArray",
     "FigureFile",
     "FloatArray",
@@ -28,7 +27,6 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 
-FEET = ("left", "right")
 """The feet of a walk log, as the prefix of their columns."""
 
 

@@ -11,8 +11,8 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.core.errors import InputFileError
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.report_common import (
-    FEET,
     BoolArray,
     FigureFile,
     FloatArray,
@@ -48,7 +48,7 @@ WALK_COLUMNS = (
     "base_position",
     "base_orientation",
     "com_position",
-    *(f"{foot}.{name}" for foot in FEET for name in _WALK_FOOT_COLUMNS),
+    *(f"{foot}.{name}" for foot in FOOT_NAMES for name in _WALK_FOOT_COLUMNS),
 )
 """The walk-log columns the report reads."""
 
@@ -164,7 +164,7 @@ def write_walk(
     )
     true_slips: dict[str, BoolArray] = {}
     states: dict[str, npt.NDArray[np.int64]] = {}
-    for foot in FEET:
+    for foot in FOOT_NAMES:
         pre = foot + "."
         est = {k: log[pre + f"est_{k}"].astype(np.float64) for k in ("s", "st", "c", "suf")}
         n_axes = est["c"].shape[1] if est["c"].ndim == 2 else 1
@@ -231,7 +231,7 @@ def write_walk(
     base_mu = float(settings.floor.mu)
     feet_data = {
         foot: {name: log[f"{foot}.{name}"] for name in ("mu_estimate", "true_mu", "mu_qp", "patch")}
-        for foot in FEET
+        for foot in FOOT_NAMES
     }
     p = plot_friction(out / "friction.png", t, feet_data, patches, base_mu, fall_time_s=fall_time)
     report.figures.append(
@@ -250,7 +250,7 @@ def write_walk(
     com = log["com_position"].astype(np.float64)
     yaw = _yaw(log["base_orientation"].astype(np.float64))
     prints: list[Footprint] = []
-    for foot in FEET:
+    for foot in FOOT_NAMES:
         stance = log[f"{foot}.stance"].astype(bool)
         sole = log[f"{foot}.sole_position"].astype(np.float64)
         for a, b in contiguous_runs(stance):
@@ -313,7 +313,10 @@ def write_walk(
 def _walk_tables(metrics: Mapping[str, Any]) -> list[tuple[str, str]]:
     """The metrics as tables: scalars, per foot, slip events, friction-estimate errors."""
     sections = [
-        ("Metrics (metrics.json)", table(("key", "value", "unit"), scalar_rows(metrics, FEET)))
+        (
+            "Metrics (metrics.json)",
+            table(("key", "value", "unit"), scalar_rows(metrics, FOOT_NAMES)),
+        )
     ]
     left = metrics.get("left")
     right = metrics.get("right")

@@ -289,8 +289,8 @@ def load_walk(
             or has no rows.
         ConfigError: the configuration is invalid.
     """
-    from slipwalk.controller.robot_model import FOOT_NAMES
     from slipwalk.core.config import load_config
+    from slipwalk.core.feet import FOOT_NAMES
     from slipwalk.runlog import SCHEMA, read_run_log
     from slipwalk.sim.robot import describe_robot
 

@@ -28,9 +28,10 @@ from slipwalk.controller.footsteps import (
     convex_hull,
     signed_distance_inside_polygon,
 )
-from slipwalk.controller.robot_model import FOOT_NAMES, RobotModel
+from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.walker import WalkerOutput
 from slipwalk.controller.wbc import friction_cone_rows
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.metrics import mask_runs
 from slipwalk.outputs import prepare_out_dir, write_json, write_resolved_config
 from slipwalk.progress import ProgressBar

@@ -12,4 +12,3 @@ from slipwalk.sim.robot import RobotDescription, describe_robot
 def biped(tmp_path_factory: pytest.TempPathFactory) -> RobotDescription:
     """The default robot (``[robot]`` defaults), its URDF written once per test session."""
     return describe_robot(RobotConfig(), tmp_path_factory.mktemp("biped_urdf"))
-

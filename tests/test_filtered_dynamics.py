@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 from slipwalk.closed_loop import ClosedLoop, pack_true_state, robot_model_of
-from slipwalk.controller.robot_model import FOOT_NAMES
 from slipwalk.core.config import load_config
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.estimation.contact_force_model import ContactForceModel
 from slipwalk.estimation.filtered_dynamics import FilteredDynamicsForce, FirstOrderFilter
 from slipwalk.settings import Settings

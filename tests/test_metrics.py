@@ -22,8 +22,8 @@ import pytest
 
 from slipwalk.core.config import from_mapping
 from slipwalk.core.errors import ConfigError, FieldError, LogFormatError
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.metrics import (
-    FEET,
     REQUIRED_COLUMNS,
     TIME_TOLERANCE,
     MetricsConfig,
@@ -56,7 +56,7 @@ def make_log(
     base = np.column_stack((0.3 * t, np.zeros(n), np.full(n, 0.8)))
     log: Log = {"t": t, "fell": np.zeros(n, dtype=bool), "base_position": base}
     log["com_position"] = base.copy()
-    for foot in FEET:
+    for foot in FOOT_NAMES:
         stance = np.zeros(n, dtype=bool)
         for lo, hi in stances.get(foot, []):
             stance[lo:hi] = True
@@ -150,7 +150,7 @@ def test_nan_speed_is_not_sliding_and_float32_columns() -> None:
     log = make_log(500)
     log["left.sliding_speed"][:] = np.nan
     log["left.sliding_speed"][100:110] = 0.25
-    for foot in FEET:  # the logger writes f4 and i1/i2 columns
+    for foot in FOOT_NAMES:  # the logger writes f4 and i1/i2 columns
         for name in ("sliding_speed", "true_mu", "true_normal_force", "mu_estimate"):
             log[f"{foot}.{name}"] = log[f"{foot}.{name}"].astype(np.float32)
     m = compute_metrics(log)
@@ -532,7 +532,7 @@ def random_log(n: int, seed: int) -> Log:
     """Alternating stances of random length, bursts of sliding and flags of random length."""
     rng = np.random.default_rng(seed)
     log = make_log(n, {}, seed=seed)
-    for foot in FEET:
+    for foot in FOOT_NAMES:
         stance = np.zeros(n, dtype=bool)
         k = int(rng.integers(0, 50))
         while k < n:
@@ -556,7 +556,7 @@ def test_vectorized_matches_tick_by_tick_reference(seed: int) -> None:
     log = random_log(6000, seed)
     cfg = MetricsConfig(precision_window=0.2)
     m = compute_metrics(log, cfg)
-    for foot in FEET:
+    for foot in FOOT_NAMES:
         ref = reference_foot(
             log["t"], log[f"{foot}.stance"], log[f"{foot}.sliding_speed"], log[f"{foot}.state"], cfg
         )

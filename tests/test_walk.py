@@ -18,8 +18,8 @@ import scipy.signal
 from slipwalk.cli import main
 from slipwalk.closed_loop import ClosedLoop
 from slipwalk.controller.footsteps import FootstepPlan
-from slipwalk.controller.robot_model import FOOT_NAMES
 from slipwalk.core.config import load_config
+from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.runlog import read_run_log
 from slipwalk.settings import Settings
 from slipwalk.walk_run import (
