@@ -15,7 +15,7 @@ the same walker, the baseline.
    :class:`~slipwalk.controller.slip_governor.SlipGovernor` (attack on flags, release with
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
    estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the lowest
-   estimate moves, the :class:`~slipwalk.controller.slip_governor.PlanCheck` caps the level so that
+   estimate moves, the :class:`~slipwalk.controller.plan_check.PlanCheck` caps the level so that
    the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus
    a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump
    of the CoM (preview control).
@@ -39,9 +39,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from slipwalk.controller.friction_probe import FrictionProbe
+from slipwalk.controller.plan_check import PlanCheck
 from slipwalk.controller.preview import ComState
 from slipwalk.controller.reactions_config import ReactionsConfig
-from slipwalk.controller.slip_governor import GovernorError, PlanCheck, SlipGovernor
+from slipwalk.controller.slip_governor import GovernorError, SlipGovernor
 from slipwalk.controller.walk_pattern import WalkPattern
 from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.estimation.friction_estimator import SlipState

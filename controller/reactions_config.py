@@ -5,7 +5,8 @@ r"""Configuration of the reactions to slip (section ``[reactions]``).
 slows the gait down while a stance foot is flagged and speeds it back up, with hysteresis, once the
 flags stop; ``[reactions.plan_check]`` (:class:`PlanCheckConfig`) checks the friction a plan
 needs against the estimated coefficient before the plan is executed. Both are implemented in
-:mod:`slipwalk.controller.slip_governor`, whose docstring gives the maths.
+:mod:`slipwalk.controller.slip_governor` and :mod:`slipwalk.controller.plan_check`; the maths
+in ``docs/reactions.md``.
 
 The slow-down level :math:`\sigma \in [\sigma_{min}, 1]` (1: the nominal gait) maps to the
 gait as
@@ -179,7 +180,7 @@ class PlanCheckConfig:
 
     Required friction of a plan: the peak of :math:`|\\ddot c_{xy}| / g` of the preview
     controller's CoM simulated forward over the plan's ZMP reference (see
-    :mod:`slipwalk.controller.slip_governor`). A plan passes if that peak is at most
+    :mod:`slipwalk.controller.friction_demand`). A plan passes if that peak is at most
     ``mu_estimate - margin``.
     """
 

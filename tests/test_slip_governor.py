@@ -18,7 +18,14 @@ import numpy as np
 import pytest
 
 from slipwalk.controller.footsteps import Footstep, FootstepPlan, signed_distance_inside_polygon
+from slipwalk.controller.friction_demand import (
+    FrictionDemand,
+    PlanCheckError,
+    PreviewStart,
+    required_friction,
+)
 from slipwalk.controller.gait_config import GaitConfig
+from slipwalk.controller.plan_check import PlanCheck
 from slipwalk.controller.preview import PreviewGains
 from slipwalk.controller.reactions_config import (
     GovernorConfig,
@@ -26,16 +33,7 @@ from slipwalk.controller.reactions_config import (
     ReactionsConfig,
     load_reactions_config,
 )
-from slipwalk.controller.slip_governor import (
-    FrictionDemand,
-    GovernorError,
-    PlanCheck,
-    PlanCheckError,
-    PreviewStart,
-    SlipGovernor,
-    gait_scale,
-    required_friction,
-)
+from slipwalk.controller.slip_governor import GovernorError, SlipGovernor, gait_scale
 from slipwalk.controller.walk_pattern import PatternSample, WalkPattern
 from slipwalk.core.errors import ConfigError, FieldError
 
