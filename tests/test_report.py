@@ -28,7 +28,7 @@ from slipwalk.course import CSV_FIELDS, course_summary
 from slipwalk.metrics import compute_metrics
 from slipwalk.outputs import write_json
 from slipwalk.report import Report, detect_output, write_report
-from slipwalk.report_figures import FIGURE_SIZES_PX
+from slipwalk.report.figures import FIGURE_SIZES_PX
 from slipwalk.runlog import RunLogWriter
 from slipwalk.settings import Settings
 from slipwalk.sim.config import PatchConfig

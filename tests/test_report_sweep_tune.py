@@ -17,8 +17,8 @@ from test_tune import Walks, _tune, walks  # noqa: F401 - the fixture
 
 from slipwalk import parallel_runs
 from slipwalk.report import detect_output, write_report
-from slipwalk.report_figures import FIGURE_SIZES_PX
-from slipwalk.report_spread import spread
+from slipwalk.report.figures import FIGURE_SIZES_PX
+from slipwalk.report.spread import spread
 from slipwalk.sweep import GridAxis, sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -89,7 +89,7 @@ def test_report_of_a_study(tmp_path: Path, walks: Walks, capsys) -> None:  # noq
 
 
 def test_tables_round_numbers_given_as_csv_text() -> None:
-    from slipwalk.report_html import table
+    from slipwalk.report.html import table
 
     text = table(["mu", "run", "seed"], [["0.30000000000000004", "none_mu0.300_s1", "12"]])
     assert "<td>0.3</td>" in text and "<td>none_mu0.300_s1</td>" in text

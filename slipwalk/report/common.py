@@ -36,7 +36,7 @@ class FigureFile:
 
     Attributes:
         path: The PNG.
-        kind: Its kind in :data:`slipwalk.report_figures.FIGURE_SIZES_PX` (fixes its size).
+        kind: Its kind in :data:`slipwalk.report.figures.FIGURE_SIZES_PX` (fixes its size).
         caption: What it shows and where its data come from.
     """
 

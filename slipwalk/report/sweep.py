@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from slipwalk.core.errors import InputFileError
-from slipwalk.report_common import FigureFile, Report, read_json
-from slipwalk.report_html import column_header, table
-from slipwalk.report_spread import read_rows, spread, value_of
+from slipwalk.report.common import FigureFile, Report, read_json
+from slipwalk.report.html import column_header, table
+from slipwalk.report.spread import read_rows, spread, value_of
 
 __all__ = ["SWEEP_METRICS", "grid_values", "write_sweep"]
 
@@ -59,7 +59,7 @@ def _header() -> list[str]:
 
 
 def _plot_key(path: Path, key: str, values: Sequence[str], rows: Sequence[Any]) -> Path:
-    from slipwalk.report_figures import figure_of_kind, save_figure
+    from slipwalk.report.figures import figure_of_kind, save_figure
 
     fig, axes = figure_of_kind("sweep_key", 1, len(_PLOTTED))
     numeric = all(value_of(v) is not None for v in values) and not any(

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from slipwalk.report_common import BoolArray, FigureFile, FloatArray, Report
+from slipwalk.report.common import BoolArray, FigureFile, FloatArray, Report
 
 __all__ = ["Series", "axis_names", "first_true", "time_figures", "zoom_window"]
 
@@ -129,7 +129,7 @@ def time_figures(
         fall_time_s: Time of the fall (s), or None.
         missing_note: Text of a panel whose data is missing.
     """
-    from slipwalk.report_figures import plot_estimates, plot_prediction
+    from slipwalk.report.figures import plot_estimates, plot_prediction
 
     s = series
     sym = "F" if unit == "N" else "mu"

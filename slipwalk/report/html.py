@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from slipwalk.report_common import FigureFile, Report
+from slipwalk.report.common import FigureFile, Report
 
 __all__ = [
     "column_header",

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any
 
 from slipwalk.core.errors import InputFileError
-from slipwalk.report_common import FigureFile, Report, number, read_json
-from slipwalk.report_html import column_header, table, unit_of
-from slipwalk.report_spread import read_rows
+from slipwalk.report.common import FigureFile, Report, number, read_json
+from slipwalk.report.html import column_header, table, unit_of
+from slipwalk.report.spread import read_rows
 
 __all__ = ["write_course"]
 
@@ -77,7 +77,7 @@ def write_course(folder: Path, out: Path, report: Report) -> list[tuple[str, str
     ``folder/runs.csv`` (a row per run).
     """
     from slipwalk.plots import plot_course
-    from slipwalk.report_figures import plot_course_bars
+    from slipwalk.report.figures import plot_course_bars
 
     path = folder / "course.json"
     summary = read_json(path, "summary (slipwalk course)")

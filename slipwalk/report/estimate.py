@@ -16,9 +16,9 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.core.errors import InputFileError, UserError
-from slipwalk.report_common import FloatArray, Report, read_json
-from slipwalk.report_html import scalar_rows, table
-from slipwalk.report_series import Series, first_true, time_figures
+from slipwalk.report.common import FloatArray, Report, read_json
+from slipwalk.report.html import scalar_rows, table
+from slipwalk.report.series import Series, first_true, time_figures
 
 __all__ = ["write_estimate"]
 

@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from slipwalk.core.errors import InputFileError
 from slipwalk.core.feet import FOOT_NAMES
-from slipwalk.report_common import (
+from slipwalk.report.common import (
     BoolArray,
     FigureFile,
     FloatArray,
@@ -20,8 +20,8 @@ from slipwalk.report_common import (
     number,
     read_json,
 )
-from slipwalk.report_html import column_header, scalar_rows, table, unit_of
-from slipwalk.report_series import Series, axis_names, first_true, time_figures
+from slipwalk.report.html import column_header, scalar_rows, table, unit_of
+from slipwalk.report.series import Series, axis_names, first_true, time_figures
 
 __all__ = ["WALK_COLUMNS", "write_walk"]
 
@@ -84,7 +84,7 @@ def _true_slip(
     """Ticks of the metrics' slip events: in stance, sliding faster than ``slip_speed`` (m/s),
     in a run lasting at least ``min_duration`` (s) (:mod:`slipwalk.metrics`)."""
     from slipwalk.metrics import TIME_TOLERANCE
-    from slipwalk.report_figures import contiguous_runs
+    from slipwalk.report.figures import contiguous_runs
 
     fast = stance & (np.nan_to_num(speed, nan=0.0) > slip_speed)
     dt = np.diff(t, append=t[-1] + (t[-1] - t[-2] if t.size > 1 else 0.0))
@@ -103,7 +103,7 @@ def _yaw(q: FloatArray) -> FloatArray:
 
 def _patch_rects(settings: Any) -> list[Any]:
     """The floor's patches (explicit, then generated) for the figures."""
-    from slipwalk.report_figures import PatchRect
+    from slipwalk.report.figures import PatchRect
     from slipwalk.sim.floor_layout import all_patches
 
     return [
@@ -128,7 +128,7 @@ def write_walk(
     Reads ``folder/metrics.json`` and the run log ``folder/log/``; ``settings`` is the run's
     configuration (estimator domain, Tr, contact threshold, floor, robot, metrics).
     """
-    from slipwalk.report_figures import (
+    from slipwalk.report.figures import (
         Footprint,
         contiguous_runs,
         plot_friction,

@@ -6,14 +6,14 @@ The folder is the output of one of five commands, told apart by its files:
   ``config.toml``; also each ``runs/<run>/`` of a course;
 * ``course``: ``course.json`` and ``runs.csv`` (:mod:`slipwalk.course`);
 * ``sweep``: ``sweep.json`` and ``sweep.csv`` (:mod:`slipwalk.sweep`; the tables and figures
-  of :mod:`slipwalk.report_sweep`);
+  of :mod:`slipwalk.report.sweep`);
 * ``tune``: ``tune.json`` and ``trials.csv`` with ``pareto.csv`` (:mod:`slipwalk.tune`; the
-  tables and figures of :mod:`slipwalk.report_tune`);
+  tables and figures of :mod:`slipwalk.report.tune`);
 * ``estimate``: ``summary.json`` and ``estimates.csv`` (:mod:`slipwalk.estimation.replay`), with
   ``config.toml``; the source log named in ``summary.json`` is read again when it is still
   there (for the tangential force, the acceleration and the ``label`` column).
 
-Outputs go to ``DIR/report/``: one PNG per figure (:mod:`slipwalk.report_figures`) and
+Outputs go to ``DIR/report/``: one PNG per figure (:mod:`slipwalk.report.figures`) and
 ``index.html``, which embeds every PNG as a base64 ``data:`` URI and holds the metrics as
 tables, so it opens offline and can be mailed as one file. Every file is written to a
 temporary name and renamed, ``index.html`` last: an interrupted report leaves the previous
@@ -50,8 +50,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from slipwalk.core.errors import InputFileError, UserError
-from slipwalk.report_common import FigureFile, Report, load_settings
-from slipwalk.report_html import page, write_text_atomic
+from slipwalk.report.common import FigureFile, Report, load_settings
+from slipwalk.report.html import page, write_text_atomic
 
 __all__ = [
     "KINDS",
@@ -147,24 +147,24 @@ def write_report(
     report = Report(kind=kind, folder=src, html=out / "index.html")
     sections: list[tuple[str, str]]
     if kind == "walk":
-        from slipwalk.report_walk import write_walk
+        from slipwalk.report.walk import write_walk
 
         sections = write_walk(src, out, report, load_settings(src, config, overrides), zoom_s)
     elif kind == "estimate":
-        from slipwalk.report_estimate import write_estimate
+        from slipwalk.report.estimate import write_estimate
 
         settings = load_settings(src, config, overrides)
         sections = write_estimate(src, out, report, settings, zoom_s)
     elif kind == "sweep":
-        from slipwalk.report_sweep import write_sweep
+        from slipwalk.report.sweep import write_sweep
 
         sections = write_sweep(src, out, report)
     elif kind == "tune":
-        from slipwalk.report_tune import write_tune
+        from slipwalk.report.tune import write_tune
 
         sections = write_tune(src, out, report)
     else:
-        from slipwalk.report_course import write_course
+        from slipwalk.report.course import write_course
 
         sections = write_course(src, out, report)
     title = f"slipwalk {kind} report: {src.resolve().name}"

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from slipwalk.core.errors import InputFileError
-from slipwalk.report_common import FigureFile, Report, read_json
-from slipwalk.report_html import column_header, table
-from slipwalk.report_spread import read_rows, value_of
+from slipwalk.report.common import FigureFile, Report, read_json
+from slipwalk.report.html import column_header, table
+from slipwalk.report.spread import read_rows, value_of
 
 __all__ = ["parameter_importances", "write_tune"]
 
@@ -53,7 +53,7 @@ def _entries(rows: Sequence[Mapping[str, str]]) -> list[dict[str, Any]]:
 
 
 def _plot_history(path: Path, entries: Sequence[Mapping[str, Any]]) -> Path:
-    from slipwalk.report_figures import figure_of_kind, save_figure
+    from slipwalk.report.figures import figure_of_kind, save_figure
 
     fig, axes = figure_of_kind("tune_history", len(_OBJECTIVES), 1, sharex=True)
     done = sorted((e for e in entries if e["falls"] is not None), key=lambda e: e["trial"])
@@ -148,7 +148,7 @@ def _importance_section(
 
 def write_tune(folder: Path, out: Path, report: Report) -> list[tuple[str, str]]:
     """Draw a study's figures into ``out``; return the page's sections (heading, HTML)."""
-    from slipwalk.report_figures import save_figure
+    from slipwalk.report.figures import save_figure
     from slipwalk.tune import pareto_figure
 
     record_all = read_json(folder / "tune.json", "arguments (slipwalk tune)")
