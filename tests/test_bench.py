@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slipwalk.benchmarks import ExportedQp, bench_qp_backends, export_qp, split_inequalities
+from slipwalk.bench.suites import ExportedQp, bench_qp_backends, export_qp, split_inequalities
 from slipwalk.cli import main
 from slipwalk.closed_loop import robot_model_of
 from slipwalk.commands.bench import format_report
@@ -88,7 +88,7 @@ def test_an_unknown_backend_is_an_error_entry(standing_qp: ExportedQp) -> None:
 
 
 def test_command_and_library_know_the_same_suites() -> None:
-    from slipwalk import benchmarks
+    from slipwalk.bench import suites as benchmarks
     from slipwalk.commands import bench
 
     assert bench.SUITES == benchmarks.SUITES

@@ -6,7 +6,7 @@ of the scenario: control tick, physics step, QP, real-time factor), ``qp`` (our 
 every installed qpsolvers backend), ``placo`` (placo's DynamicsSolver and
 WalkPatternGenerator on the same robot, states and footsteps), ``contact_force`` (the
 paper's contact forces from the dynamic model, section 4.3, against the simulator's). See
-:mod:`slipwalk.benchmarks`. ``--quick`` runs a shorter walk and fewer repeats.
+:mod:`slipwalk.bench.suites`. ``--quick`` runs a shorter walk and fewer repeats.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from slipwalk.settings import Settings
 
 __all__ = ["add_parser", "format_report", "run"]
 
-# The same names as slipwalk.benchmarks.SUITES (not imported here: that module loads the
+# The same names as slipwalk.bench.suites.SUITES (not imported here: that module loads the
 # simulator and the solvers, which the parser must not).
 SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop")
 SNAPSHOTS = (("single_support", "SS"), ("double_support", "DS"))
@@ -314,7 +314,7 @@ def format_report(results: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace, settings: Settings) -> int:
-    from slipwalk import benchmarks
+    from slipwalk.bench import suites as benchmarks
     from slipwalk.core.errors import UserError
 
     suites = [s.strip() for s in args.only.split(",") if s.strip()]

@@ -16,13 +16,13 @@ moves them by tens of per cent: read them with the load average that
   from :class:`~slipwalk.controller.wbc.WholeBodyQP` (:func:`export_qp`) and solved through
   ``qpsolvers`` by every installed backend (:func:`bench_qp_backends`).
 * ``placo``: the same two states and task accelerations given to placo's DynamicsSolver
-  (:mod:`slipwalk.controller.placo_dynamics`), and our walking pattern against placo's
-  WalkPatternGenerator on the scenario's footsteps (:mod:`slipwalk.controller.placo_crosscheck`)
+  (:mod:`slipwalk.bench.placo_dynamics`), and our walking pattern against placo's
+  WalkPatternGenerator on the scenario's footsteps (:mod:`slipwalk.bench.placo_crosscheck`)
   (:func:`bench_placo`).
 * ``loop``: a walk with its log, every stage of the tick timed, and the whole step's ratio
-  to ``stepSimulation`` measured in the same run (:mod:`slipwalk.bench_loop`).
+  to ``stepSimulation`` measured in the same run (:mod:`slipwalk.bench.loop`).
 * ``contact_force``: the paper's contact forces from the dynamic model against the
-  simulator's (:mod:`slipwalk.bench_contact_force`).
+  simulator's (:mod:`slipwalk.bench.contact_force`).
 
 A suite, a snapshot or a backend that fails is reported as ``{"error": "..."}`` in its place;
 :func:`run_bench` never raises for a failing part.
@@ -595,12 +595,12 @@ def bench_qp_backends(
 
 
 def _placo_dynamics(record: WalkRecord, settings: Settings, repeats: int) -> dict[str, Any]:
-    from slipwalk.closed_loop import robot_model_of
-    from slipwalk.controller.placo_dynamics import (
+    from slipwalk.bench.placo_dynamics import (
         PlacoDynamics,
         compare_dynamics_with_placo,
         reference_tasks,
     )
+    from slipwalk.closed_loop import robot_model_of
 
     d = record.description
     model = robot_model_of(d)
@@ -690,7 +690,7 @@ def _placo_dynamics(record: WalkRecord, settings: Settings, repeats: int) -> dic
 
 
 def _placo_walk_pattern(record: WalkRecord, settings: Settings, quick: bool) -> dict[str, Any]:
-    from slipwalk.controller.placo_crosscheck import compare_with_placo
+    from slipwalk.bench.placo_crosscheck import compare_with_placo
 
     d = record.description
     gait = settings.gait
@@ -720,10 +720,10 @@ def bench_placo(
     """placo's DynamicsSolver at the walk's snapshots, and placo's WalkPatternGenerator.
 
     ``dynamics``: per snapshot the torque, force and acceleration differences and the solve
-    times (see :func:`slipwalk.controller.placo_dynamics.compare_dynamics_with_placo`), and the
+    times (see :func:`slipwalk.bench.placo_dynamics.compare_dynamics_with_placo`), and the
     ratios of our time to placo's ``solve`` (in the loop: warm-started medians of the walk's ticks
     with the same number of feet; cold: the same state, a new ProxQP object per solve).
-    ``walk_pattern``: :func:`slipwalk.controller.placo_crosscheck.compare_with_placo` on the
+    ``walk_pattern``: :func:`slipwalk.bench.placo_crosscheck.compare_with_placo` on the
     scenario's footsteps (the first :data:`QUICK_WPG_STEPS` steps with ``quick``).
     """
     out: dict[str, Any] = {}
@@ -768,7 +768,7 @@ def run_bench(
         except Exception as exc:
             results["estimator"] = _error(exc)
     if "loop" in suites:
-        from slipwalk.bench_loop import LOOP_SECONDS, bench_loop
+        from slipwalk.bench.loop import LOOP_SECONDS, bench_loop
 
         with tempfile.TemporaryDirectory(prefix="slipwalk-bench-") as tmp:
             try:
@@ -778,7 +778,7 @@ def run_bench(
             except Exception as exc:
                 results["loop"] = _error(exc)
     if "contact_force" in suites:
-        from slipwalk.bench_contact_force import CONTACT_FORCE_SECONDS, bench_contact_force
+        from slipwalk.bench.contact_force import CONTACT_FORCE_SECONDS, bench_contact_force
 
         with tempfile.TemporaryDirectory(prefix="slipwalk-bench-") as tmp:
             try:
