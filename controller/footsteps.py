@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import numpy.typing as npt
 
+from slipwalk.controller.polygon import convex_hull
 from slipwalk.core.errors import SlipwalkError
 from slipwalk.core.feet import FOOT_NAMES, SIDES, Side
 
@@ -69,12 +70,9 @@ __all__ = [
     "GaitPhase",
     "PhaseName",
     "PlannedStep",
-    "Side",
     "SwingPhase",
-    "convex_hull",
     "feet_overlap",
     "other_side",
-    "signed_distance_inside_polygon",
     "support_polygon_in_world",
     "wrap_angle",
 ]
@@ -962,38 +960,6 @@ def support_polygon_in_world(
     """Convex hull (counter-clockwise, (M, 2), m) of the soles of ``feet`` in the world."""
     points = np.concatenate([f.corners_in_world(foot_length, foot_width) for f in feet])
     return convex_hull(points)
-
-
-def convex_hull(points: FloatArray) -> FloatArray:
-    """Andrew's monotone chain; counter-clockwise, no repeated end point."""
-    pts = sorted({(p[0], p[1]) for p in np.asarray(points, dtype=np.float64).tolist()})
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple[float, float]] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple[float, float]] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def signed_distance_inside_polygon(point: FloatArray, polygon: FloatArray) -> float:
-    """Distance (m) from ``point`` to the boundary of the convex, counter-clockwise
-    ``polygon``: positive inside, negative outside (then a lower bound of the distance)."""
-    edges = np.concatenate((polygon[1:], polygon[:1])) - polygon  # vertex i+1 - vertex i
-    lengths = np.hypot(edges[:, 0], edges[:, 1])
-    rel = point[None, :] - polygon
-    inside = (edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0]) / lengths
-    return float(inside.min())
 
 
 def feet_overlap(

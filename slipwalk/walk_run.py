@@ -22,12 +22,8 @@ import numpy as np
 import numpy.typing as npt
 
 from slipwalk.closed_loop import ClosedLoop
-from slipwalk.controller.footsteps import (
-    FootstepPlan,
-    PlannedStep,
-    convex_hull,
-    signed_distance_inside_polygon,
-)
+from slipwalk.controller.footsteps import FootstepPlan, PlannedStep
+from slipwalk.controller.polygon import convex_hull, signed_distance_inside_polygon
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.walker import WalkerOutput
 from slipwalk.controller.wbc import friction_cone_rows

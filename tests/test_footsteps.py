@@ -13,12 +13,11 @@ from slipwalk.controller.footsteps import (
     Footstep,
     FootstepPlan,
     FootstepPlanError,
-    convex_hull,
     feet_overlap,
-    signed_distance_inside_polygon,
     support_polygon_in_world,
 )
 from slipwalk.controller.gait_config import GaitConfig, load_gait_config
+from slipwalk.controller.polygon import convex_hull, signed_distance_inside_polygon
 from slipwalk.core.errors import ConfigError, FieldError
 
 GAITS = Path(__file__).resolve().parents[1] / "configs" / "gaits"

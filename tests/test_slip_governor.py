@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slipwalk.controller.footsteps import Footstep, FootstepPlan, signed_distance_inside_polygon
+from slipwalk.controller.footsteps import Footstep, FootstepPlan
 from slipwalk.controller.friction_demand import (
     FrictionDemand,
     PlanCheckError,
@@ -26,6 +26,7 @@ from slipwalk.controller.friction_demand import (
 )
 from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.plan_check import PlanCheck
+from slipwalk.controller.polygon import signed_distance_inside_polygon
 from slipwalk.controller.preview import PreviewGains
 from slipwalk.controller.reactions_config import (
     GovernorConfig,

@@ -8,13 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slipwalk.controller.footsteps import (
-    Footstep,
-    FootstepPlan,
-    FootstepPlanError,
-    signed_distance_inside_polygon,
-)
+from slipwalk.controller.footsteps import Footstep, FootstepPlan, FootstepPlanError
 from slipwalk.controller.gait_config import GaitConfig, load_gait_config
+from slipwalk.controller.polygon import signed_distance_inside_polygon
 from slipwalk.controller.preview import PreviewGains
 from slipwalk.controller.walk_pattern import PatternSample, WalkPattern, WalkPatternError
 from slipwalk.controller.zmp_reference import ZmpReference
