@@ -29,7 +29,7 @@ from slipwalk.runlog import RunLogWriter
 from slipwalk.settings import Settings
 from slipwalk.sim.config import FloorConfig, PatchConfig, RobotConfig
 from slipwalk.sim.robot import describe_robot
-from slipwalk.viewer import (
+from slipwalk.view import (
     STATE_COLORS,
     MeshcatServer,
     OfflineWindow,

@@ -71,7 +71,7 @@ def run(args: argparse.Namespace, settings: Settings) -> int:
     ``settings`` (the defaults, without a walk) is not used: the walk's own configuration is
     read from DIR.
     """
-    from slipwalk.viewer import MeshcatServer, ViewOptions, load_walk, write_view_html
+    from slipwalk.view import MeshcatServer, ViewOptions, load_walk, write_view_html
 
     if args.port is not None and not 1 <= args.port <= 65535:
         raise UserError(f"--port {args.port}: a TCP port in [1, 65535]")
