@@ -15,11 +15,12 @@ import pytest
 from services import free_port, postgres_server
 from test_tune import PATCH, SPACE, Walks, _tune, walks  # noqa: F401 - the fixture
 
-from slipwalk import tune as tune_module
 from slipwalk.cli import main
 from slipwalk.core.errors import UserError
 from slipwalk.study_storage import check_storage_url, shown_url, sqlalchemy_url
-from slipwalk.tune import TuneSetup, _work
+from slipwalk.tune import TuneSetup
+from slipwalk.tune import study as tune_module
+from slipwalk.tune.study import _work
 
 COMPLETE = optuna.trial.TrialState.COMPLETE
 

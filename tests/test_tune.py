@@ -26,13 +26,13 @@ from slipwalk.settings import Settings
 from slipwalk.tune import (
     CourseSpec,
     TuneSetup,
-    _work,
     aggregate,
     choose,
     course_speed,
     pareto_front,
     tune,
 )
+from slipwalk.tune.study import _work
 from slipwalk.tune_config import TuneConfig, TuneParam, load_tune_config
 
 ROOT = Path(__file__).resolve().parents[1]
