@@ -465,12 +465,15 @@ class World:
         """Read the engine's state once and build the reading and the ground truth.
 
         This runs every tick, so it is written for CPython's speed: five PyBullet queries,
-        small vectors as float locals and tuples (the formulas of :mod:`slipwalk.sim.vec3`, written
-        out in the same order of operations, so the results are the same to the bit), each
-        foot's contact points summed in one pass (ground truth and sole sensors together),
-        and the sensor values handed to the sensor bank as one flat list.
+        small vectors as float locals and tuples (the formulas of :mod:`slipwalk.sim.vec3`,
+        written out in the same order of operations, so the results are the same to the bit),
+        each foot's contact points summed in one pass (ground truth and sole sensors together),
+        and the sensor values handed to the sensor bank as one flat list. The stages: the base
+        and the CoM (:meth:`_read_base`), the trunk and the IMU (:meth:`_read_imu`), the
+        contact points by foot (:meth:`_contacts_by_foot`), each foot (:meth:`_read_foot`),
+        then the reading and the truth (:meth:`_ground_truth`).
         """
-        cid, body, dt, g = self.client, self.body, self._dt, self._g
+        cid, body = self.client, self.body
         js = pb.getJointStates(body, self._joint_query, physicsClientId=cid)
         ls = pb.getLinkStates(
             body,
@@ -486,6 +489,55 @@ class World:
         q_list = [s[0] for s in js[:n]]
         dq_list = [s[1] for s in js[:n]]
 
+        p_root, r_root, v_root, com = self._read_base(ls, base_pos, base_orn, base_v, base_w)
+        p_trunk, r_trunk, imu = self._read_imu(ls, p_root, r_root, v_root, base_w)
+        foot_contacts, other_contact = self._contacts_by_foot(contacts)
+        sensors = self.sensors
+        sole_due = sensors.sole_forces_due(self._step)
+        wrench: list[float] = []
+        foot_acc: list[float] = []
+        sole_forces: list[float] = []
+        truth_values: list[float] = []  # the ground truth's arrays, flat
+        foot_scalars: list[tuple[float, int, float, float, float]] = []
+        for i in (0, 1):
+            w, acc, sole, values, scalars = self._read_foot(i, js, ls, foot_contacts[i], sole_due)
+            wrench += w
+            foot_acc += acc
+            sole_forces += sole
+            truth_values += values
+            foot_scalars.append(scalars)
+
+        # Sensor reading (the values flat, in the bank's channel order), then ground truth.
+        time = self._step * self._dt
+        reading = sensors.read_values(
+            self._step,
+            time,
+            [*wrench, *foot_acc, *imu, *q_list, *dq_list, *sole_forces],
+            tau,
+            clipped,
+        )
+        truth = self._ground_truth(
+            time,
+            truth_values,
+            foot_scalars,
+            (p_root, r_root, v_root, base_w),
+            com,
+            (q_list, dq_list),
+            other_contact,
+            (p_trunk, r_trunk),
+        )
+        return reading, truth
+
+    def _read_base(
+        self,
+        ls: Sequence[Any],
+        base_pos: v3.Vec3,
+        base_orn: Sequence[float],
+        base_v: v3.Vec3,
+        base_w: v3.Vec3,
+    ) -> tuple[v3.Vec3, Sequence[float], v3.Vec3, tuple[float, ...]]:
+        """The root frame's position, rotation (row-major 9-tuple) and velocity, and the CoM's
+        position and velocity (six floats), from the link states."""
         # Base (the root link's URDF frame; PyBullet's base pose is its inertial frame):
         # R_root = R_com R_local^T, p_root = p_com - R_root p_local, v_root = v + w x r.
         r_root = v3.mat_mul(pb.getMatrixFromQuaternion(base_orn), self._base_local_rot_t)
@@ -506,7 +558,24 @@ class World:
             vy += m * v[1]
             vz += m * v[2]
         inv_m = 1.0 / self._mass_total
+        return (
+            p_root,
+            r_root,
+            v_root,
+            (cx * inv_m, cy * inv_m, cz * inv_m, vx * inv_m, vy * inv_m, vz * inv_m),
+        )
 
+    def _read_imu(
+        self,
+        ls: Sequence[Any],
+        p_root: v3.Vec3,
+        r_root: Sequence[float],
+        v_root: v3.Vec3,
+        base_w: Sequence[float],
+    ) -> tuple[Sequence[float], Sequence[float], tuple[float, ...]]:
+        """The trunk's position and rotation, and the IMU's specific force and angular
+        velocity in its own frame (the acceleration differenced over the step)."""
+        dt, g = self._dt, self._g
         # Trunk and IMU.
         if self._q_trunk >= 0:
             st = ls[self._q_trunk]
@@ -532,6 +601,14 @@ class World:
             r[2] * wx + r[5] * wy + r[8] * wz,
         )
 
+        return p_trunk, r_trunk, imu
+
+    def _contacts_by_foot(
+        self, contacts: Sequence[Any]
+    ) -> tuple[tuple[list[Any], list[Any]], bool]:
+        """The contact points of each foot (engine order kept within a foot), and whether
+        another link of the robot touches something with a positive normal force."""
+        body = self.body
         # Contact points, split by foot (engine order is kept within a foot).
         foot_set = self._foot_set
         foot_contacts: tuple[list[Any], list[Any]] = ([], [])  # PyBullet contact tuples
@@ -548,165 +625,182 @@ class World:
                     other_contact = True
                 continue
             foot_contacts[foot].append(cp)
+        return foot_contacts, other_contact
 
-        # Per foot: ankle F/T (foot on leg, sole frame, about the ankle), sole velocity and
-        # accelerometer, then one pass over its contact points for the ground truth and the
-        # sole sensors.
+    def _read_foot(
+        self,
+        i: int,
+        js: Sequence[Any],
+        ls: Sequence[Any],
+        contacts: Sequence[Any],
+        sole_due: bool,
+    ) -> tuple[
+        tuple[float, ...],
+        tuple[float, ...],
+        list[float],
+        list[float],
+        tuple[float, int, float, float, float],
+    ]:
+        """Foot ``i``: the ankle F/T (foot on leg, sole frame, about the ankle), the sole's
+        accelerometer, then one pass over its contact points for the ground truth and the
+        sole sensors. Returns the wrench, the specific force, the sole forces (flat), the
+        truth's arrays (flat) and its scalars (F_N, contact count, |F_t|, speed, mu)."""
+        body, dt, g = self.body, self._dt, self._g
         sensors = self.sensors
         rect = sensors.sole_rectangle
-        sole_due = sensors.sole_forces_due(self._step)
         x0, x1, y0, y1 = rect if rect is not None else (0.0, 1.0, 0.0, 1.0)
         len_x, len_y = x1 - x0, y1 - y0
         mu_by_body = self.floor.mu_by_body
-        emulation = self.emulation
         nan = math.nan
-        wrench: list[float] = []
-        foot_acc: list[float] = []
-        sole_forces: list[float] = []
-        truth_values: list[float] = []  # the ground truth's arrays, flat
-        foot_scalars: list[tuple[float, int, float, float, float]] = []
-        for i in (0, 1):
-            p_com, orn_in, _, _, p_ankle, _, v_com, w_foot = ls[self._q_foot[i]]
-            p_sole, orn_sole = ls[self._q_sole[i]][4:6]
-            ri = pb.getMatrixFromQuaternion(orn_in)
-            r = pb.getMatrixFromQuaternion(orn_sole)
-            re = js[self._ankle_pos[i]][2]
-            # PyBullet's reaction is the leg's wrench on the foot, in the principal-inertia
-            # frame, about the foot's CoM: f = R_in (-F), m = R_in (-M) + (p_com - p_ankle) x f.
-            f0, f1, f2, m0, m1, m2 = -re[0], -re[1], -re[2], -re[3], -re[4], -re[5]
-            fx = ri[0] * f0 + ri[1] * f1 + ri[2] * f2
-            fy = ri[3] * f0 + ri[4] * f1 + ri[5] * f2
-            fz = ri[6] * f0 + ri[7] * f1 + ri[8] * f2
-            dx, dy, dz = p_com[0] - p_ankle[0], p_com[1] - p_ankle[1], p_com[2] - p_ankle[2]
-            mx = (ri[0] * m0 + ri[1] * m1 + ri[2] * m2) + (dy * fz - dz * fy)
-            my = (ri[3] * m0 + ri[4] * m1 + ri[5] * m2) + (dz * fx - dx * fz)
-            mz = (ri[6] * m0 + ri[7] * m1 + ri[8] * m2) + (dx * fy - dy * fx)
-            wrench += (
-                r[0] * fx + r[3] * fy + r[6] * fz,
-                r[1] * fx + r[4] * fy + r[7] * fz,
-                r[2] * fx + r[5] * fy + r[8] * fz,
-                r[0] * mx + r[3] * my + r[6] * mz,
-                r[1] * mx + r[4] * my + r[7] * mz,
-                r[2] * mx + r[5] * my + r[8] * mz,
-            )
-            # Sole centre: v + w x (p_sole - p_com); its acceleration over the step.
-            v_sole = v3.point_velocity(v_com, w_foot, p_sole, p_com)
-            pv = self._prev_sole_velocity[i]
-            ax = (v_sole[0] - pv[0]) / dt
-            ay = (v_sole[1] - pv[1]) / dt
-            az = (v_sole[2] - pv[2]) / dt + g
-            self._prev_sole_velocity[i] = v_sole
-            foot_acc += (
-                r[0] * ax + r[3] * ay + r[6] * az,
-                r[1] * ax + r[4] * ay + r[7] * az,
-                r[2] * ax + r[5] * ay + r[8] * az,
-            )
-
-            # Contacts (the force on body A is N n + f1 d1 + f2 d2): total force and moment
-            # about the sole centre, sum of N, N mu and N p; in the sole frame, the position
-            # (x, y) and force of each point for the sole sensors.
-            sx, sy, sz = p_sole
-            tf0 = tf1 = tf2 = tm0 = tm1 = tm2 = fn_sum = fn_mu = np0 = np1 = np2 = 0.0
-            s0 = s1 = s2 = su0 = su1 = su2 = sv0 = sv1 = sv2 = sw0 = sw1 = sw2 = 0.0
-            points: list[tuple[float, float, float, float, float]] = []
-            bilinear = sole_due and rect is not None
-            for cp in foot_contacts[i]:
-                _, body_a, body_b, _, _, pos_a, pos_b, nrm, _, fn, l1, d1, l2, d2 = cp
-                if body_a == body:
-                    pos, other = pos_a, body_b
-                    f0 = fn * nrm[0] + l1 * d1[0] + l2 * d2[0]
-                    f1 = fn * nrm[1] + l1 * d1[1] + l2 * d2[1]
-                    f2 = fn * nrm[2] + l1 * d1[2] + l2 * d2[2]
-                else:  # the robot is body B: minus the force on A
-                    pos, other = pos_b, body_a
-                    f0 = -(fn * nrm[0] + l1 * d1[0] + l2 * d2[0])
-                    f1 = -(fn * nrm[1] + l1 * d1[1] + l2 * d2[1])
-                    f2 = -(fn * nrm[2] + l1 * d1[2] + l2 * d2[2])
-                px, py, pz = pos
-                rx, ry, rz = px - sx, py - sy, pz - sz
-                tf0 += f0
-                tf1 += f1
-                tf2 += f2
-                tm0 += ry * f2 - rz * f1  # moment (p - p_sole) x f
-                tm1 += rz * f0 - rx * f2
-                tm2 += rx * f1 - ry * f0
-                fn_sum += fn
-                fn_mu += fn * mu_by_body.get(other, nan)
-                np0 += fn * px
-                np1 += fn * py
-                np2 += fn * pz
-                if not sole_due:
-                    continue
-                # Position (x, y) and force in the sole frame: R^T (.) with r row-major.
-                xs = r[0] * rx + r[3] * ry + r[6] * rz
-                ys = r[1] * rx + r[4] * ry + r[7] * rz
-                gx = r[0] * f0 + r[3] * f1 + r[6] * f2
-                gy = r[1] * f0 + r[4] * f1 + r[7] * f2
-                gz = r[2] * f0 + r[5] * f1 + r[8] * f2
-                if not bilinear:
-                    points.append((xs, ys, gx, gy, gz))
-                    continue
-                # Bilinear shares (SensorSuite.sole_forces_from_contacts, summed here).
-                u = (xs - x0) / len_x
-                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
-                v = (ys - y0) / len_y
-                v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
-                uv = u * v
-                s0 += gx
-                s1 += gy
-                s2 += gz
-                su0 += u * gx
-                su1 += u * gy
-                su2 += u * gz
-                sv0 += v * gx
-                sv1 += v * gy
-                sv2 += v * gz
-                sw0 += uv * gx
-                sw1 += uv * gy
-                sw2 += uv * gz
-            count = len(foot_contacts[i])
-            if not sole_due or count == 0:
-                sole_forces += self._zero_sole
-            elif bilinear:
-                sole_forces += sensors.sole_forces_from_sums(
-                    (s0, s1, s2, su0, su1, su2, sv0, sv1, sv2, sw0, sw1, sw2)
-                )
-            else:
-                sole_forces += sensors.sole_forces_from_contacts(points)
-
-            speed = math.hypot(v_sole[0], v_sole[1])
-            self._sliding_speed[i] = speed
-            if fn_sum > 0.0:
-                inv = 1.0 / fn_sum
-                cop = (np0 * inv, np1 * inv, np2 * inv)
-                mu = fn_mu * inv
-            else:
-                cop = (nan, nan, nan)
-                mu = nan
-            truth_values += (tf0, tf1, tf2, tm0, tm1, tm2, *cop, *p_sole, *v_sole)
-            foot_scalars.append((fn_sum, count, math.hypot(tf0, tf1), speed, mu))
-
-        # Sensor reading (the values flat, in the bank's channel order), then ground truth.
-        time = self._step * dt
-        reading = sensors.read_values(
-            self._step,
-            time,
-            [*wrench, *foot_acc, *imu, *q_list, *dq_list, *sole_forces],
-            tau,
-            clipped,
+        p_com, orn_in, _, _, p_ankle, _, v_com, w_foot = ls[self._q_foot[i]]
+        p_sole, orn_sole = ls[self._q_sole[i]][4:6]
+        ri = pb.getMatrixFromQuaternion(orn_in)
+        r = pb.getMatrixFromQuaternion(orn_sole)
+        re = js[self._ankle_pos[i]][2]
+        # PyBullet's reaction is the leg's wrench on the foot, in the principal-inertia
+        # frame, about the foot's CoM: f = R_in (-F), m = R_in (-M) + (p_com - p_ankle) x f.
+        f0, f1, f2, m0, m1, m2 = -re[0], -re[1], -re[2], -re[3], -re[4], -re[5]
+        fx = ri[0] * f0 + ri[1] * f1 + ri[2] * f2
+        fy = ri[3] * f0 + ri[4] * f1 + ri[5] * f2
+        fz = ri[6] * f0 + ri[7] * f1 + ri[8] * f2
+        dx, dy, dz = p_com[0] - p_ankle[0], p_com[1] - p_ankle[1], p_com[2] - p_ankle[2]
+        mx = (ri[0] * m0 + ri[1] * m1 + ri[2] * m2) + (dy * fz - dz * fy)
+        my = (ri[3] * m0 + ri[4] * m1 + ri[5] * m2) + (dz * fx - dx * fz)
+        mz = (ri[6] * m0 + ri[7] * m1 + ri[8] * m2) + (dx * fy - dy * fx)
+        wrench = (
+            r[0] * fx + r[3] * fy + r[6] * fz,
+            r[1] * fx + r[4] * fy + r[7] * fz,
+            r[2] * fx + r[5] * fy + r[8] * fz,
+            r[0] * mx + r[3] * my + r[6] * mz,
+            r[1] * mx + r[4] * my + r[7] * mz,
+            r[2] * mx + r[5] * my + r[8] * mz,
         )
-        # Ground truth (its arrays: slices of one flat array, see __init__).
+        # Sole centre: v + w x (p_sole - p_com); its acceleration over the step.
+        v_sole = v3.point_velocity(v_com, w_foot, p_sole, p_com)
+        pv = self._prev_sole_velocity[i]
+        ax = (v_sole[0] - pv[0]) / dt
+        ay = (v_sole[1] - pv[1]) / dt
+        az = (v_sole[2] - pv[2]) / dt + g
+        self._prev_sole_velocity[i] = v_sole
+        foot_acc = (
+            r[0] * ax + r[3] * ay + r[6] * az,
+            r[1] * ax + r[4] * ay + r[7] * az,
+            r[2] * ax + r[5] * ay + r[8] * az,
+        )
+
+        # Contacts (the force on body A is N n + f1 d1 + f2 d2): total force and moment
+        # about the sole centre, sum of N, N mu and N p; in the sole frame, the position
+        # (x, y) and force of each point for the sole sensors.
+        sx, sy, sz = p_sole
+        tf0 = tf1 = tf2 = tm0 = tm1 = tm2 = fn_sum = fn_mu = np0 = np1 = np2 = 0.0
+        s0 = s1 = s2 = su0 = su1 = su2 = sv0 = sv1 = sv2 = sw0 = sw1 = sw2 = 0.0
+        points: list[tuple[float, float, float, float, float]] = []
+        bilinear = sole_due and rect is not None
+        for cp in contacts:
+            _, body_a, body_b, _, _, pos_a, pos_b, nrm, _, fn, l1, d1, l2, d2 = cp
+            if body_a == body:
+                pos, other = pos_a, body_b
+                f0 = fn * nrm[0] + l1 * d1[0] + l2 * d2[0]
+                f1 = fn * nrm[1] + l1 * d1[1] + l2 * d2[1]
+                f2 = fn * nrm[2] + l1 * d1[2] + l2 * d2[2]
+            else:  # the robot is body B: minus the force on A
+                pos, other = pos_b, body_a
+                f0 = -(fn * nrm[0] + l1 * d1[0] + l2 * d2[0])
+                f1 = -(fn * nrm[1] + l1 * d1[1] + l2 * d2[1])
+                f2 = -(fn * nrm[2] + l1 * d1[2] + l2 * d2[2])
+            px, py, pz = pos
+            rx, ry, rz = px - sx, py - sy, pz - sz
+            tf0 += f0
+            tf1 += f1
+            tf2 += f2
+            tm0 += ry * f2 - rz * f1  # moment (p - p_sole) x f
+            tm1 += rz * f0 - rx * f2
+            tm2 += rx * f1 - ry * f0
+            fn_sum += fn
+            fn_mu += fn * mu_by_body.get(other, nan)
+            np0 += fn * px
+            np1 += fn * py
+            np2 += fn * pz
+            if not sole_due:
+                continue
+            # Position (x, y) and force in the sole frame: R^T (.) with r row-major.
+            xs = r[0] * rx + r[3] * ry + r[6] * rz
+            ys = r[1] * rx + r[4] * ry + r[7] * rz
+            gx = r[0] * f0 + r[3] * f1 + r[6] * f2
+            gy = r[1] * f0 + r[4] * f1 + r[7] * f2
+            gz = r[2] * f0 + r[5] * f1 + r[8] * f2
+            if not bilinear:
+                points.append((xs, ys, gx, gy, gz))
+                continue
+            # Bilinear shares (SensorSuite.sole_forces_from_contacts, summed here).
+            u = (xs - x0) / len_x
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            v = (ys - y0) / len_y
+            v = 0.0 if v < 0.0 else (1.0 if v > 1.0 else v)
+            uv = u * v
+            s0 += gx
+            s1 += gy
+            s2 += gz
+            su0 += u * gx
+            su1 += u * gy
+            su2 += u * gz
+            sv0 += v * gx
+            sv1 += v * gy
+            sv2 += v * gz
+            sw0 += uv * gx
+            sw1 += uv * gy
+            sw2 += uv * gz
+        count = len(contacts)
+        if not sole_due or count == 0:
+            sole_forces = self._zero_sole
+        elif bilinear:
+            sole_forces = sensors.sole_forces_from_sums(
+                (s0, s1, s2, su0, su1, su2, sv0, sv1, sv2, sw0, sw1, sw2)
+            )
+        else:
+            sole_forces = sensors.sole_forces_from_contacts(points)
+
+        speed = math.hypot(v_sole[0], v_sole[1])
+        self._sliding_speed[i] = speed
+        if fn_sum > 0.0:
+            inv = 1.0 / fn_sum
+            cop = (np0 * inv, np1 * inv, np2 * inv)
+            mu = fn_mu * inv
+        else:
+            cop = (nan, nan, nan)
+            mu = nan
+        truth_values = [tf0, tf1, tf2, tm0, tm1, tm2, *cop, *p_sole, *v_sole]
+        return (
+            wrench,
+            foot_acc,
+            sole_forces,
+            truth_values,
+            (fn_sum, count, math.hypot(tf0, tf1), speed, mu),
+        )
+
+    def _ground_truth(
+        self,
+        time: float,
+        truth_values: list[float],
+        foot_scalars: list[tuple[float, int, float, float, float]],
+        base: tuple[v3.Vec3, Sequence[float], v3.Vec3, Sequence[float]],
+        com: tuple[float, ...],
+        joints: tuple[list[float], list[float]],
+        other_contact: bool,
+        trunk: tuple[Sequence[float], Sequence[float]],
+    ) -> GroundTruth:
+        """The ground truth of the step from the values read (its arrays are slices of one
+        flat array, see ``__init__``)."""
+        p_root, r_root, v_root, base_w = base
+        q_list, dq_list = joints
+        p_trunk, r_trunk = trunk
+        emulation = self.emulation
         truth_values += (
             *p_root,
             *_quat_from_rows(r_root),
             *v_root,
             *base_w,
-            cx * inv_m,
-            cy * inv_m,
-            cz * inv_m,
-            vx * inv_m,
-            vy * inv_m,
-            vz * inv_m,
+            *com,
             *q_list,
             *dq_list,
         )
@@ -741,7 +835,7 @@ class World:
         tilt = math.acos(max(-1.0, min(1.0, r_trunk[8])))
         height = p_trunk[2]
         cfg = self.sim_config
-        truth = new_ground_truth(
+        return new_ground_truth(
             time=time,
             feet=(feet[0], feet[1]),
             other_contact=other_contact,
@@ -757,7 +851,6 @@ class World:
             trunk_tilt=tilt,
             fallen=height < cfg.fall_min_trunk_height or tilt > cfg.fall_max_tilt,
         )
-        return reading, truth
 
 
 def _quat_from_rows(r: Sequence[float]) -> list[float]:
