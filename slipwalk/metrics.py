@@ -4,8 +4,8 @@ r"""Walk metrics from the simulator's ground truth in a per-tick walk log.
 per control tick) into a flat, JSON-ready dict: slip events, the slip predictor's
 prediction quality (paper, section 6: the flags ``tends_to_slip`` and ``slipping`` of
 Eq. 51 against the true slips), the error of its Coulomb estimate against the true
-coefficient, and the walking figures. Pure numpy, vectorized: a 60 s log at 1 kHz takes a
-few milliseconds.
+coefficient, and the walking figures. Pure numpy, vectorized (``slipwalk bench --only loop``
+times all of a walk's metrics on its log).
 
 Columns read (per foot ``F`` in ``left``, ``right``; other columns are ignored):
 
@@ -19,70 +19,10 @@ Columns read (per foot ``F`` in ``left``, ``right``; other columns are ignored):
 A missing column, a wrong shape or length, an infinite value, a non-increasing ``t`` or a
 state outside 0-2 raise :class:`~slipwalk.core.errors.LogFormatError` naming the column.
 
-Definitions
------------
-Ticks and times
-    Tick k lasts :math:`\Delta t_k = t_{k+1} - t_k` (the last tick as long as the one before
-    it). A run of ticks ``[i, j)`` starts at :math:`t_i`, ends at :math:`t_i + \sum \Delta t_k`
-    (= :math:`t_j`) and lasts the difference. Event and fall times are log times ``t``;
-    durations compare with a tolerance of 1e-9 s (:data:`TIME_TOLERANCE`) for the rounding of
-    ``t``.
-The walk
-    Everything but the walking figures is computed on the ticks before the first tick with
-    ``fell`` (all ticks if the robot never fell): what the feet do on the floor is not walking.
-Stance and steps
-    A stance is a maximal run of ticks with ``F.stance`` true. Steps are counted as stance
-    intervals of each foot, summed over the feet (the initial double support and a stance cut
-    by the end of the log or by the fall count as one each): the unit in which "the same
-    stance" is defined.
-Slip event
-    A maximal run of ticks with ``F.stance`` and ``F.sliding_speed > slip_speed`` lasting at
-    least ``slip_min_duration``. Per event: foot, start and end (s), duration (s), slip
-    distance :math:`\sum v_k \Delta t_k` (m), peak speed (m/s), the patch at its first tick.
-Flag and flag run
-    A flag is a stance tick with ``F.state >= 1`` (``tends_to_slip`` or ``slipping``); a flag
-    run is a maximal run of flags (so it lies in one stance).
-Recall
-    Share of slip events that were predicted. An event is predicted when a flag lies in its
-    stance at or before its first tick, and after the previous event of the same stance if
-    there is one: each slip needs a warning of its own, so a flag raised before (or during)
-    an earlier slip of the stance counts for a later one only if it lasts past the end of the
-    earlier one. Flags of another stance or of the other foot never count.
-Lead time
-    For a predicted event, its start minus the time of the first flag of that window (for the
-    first event of a stance: of the stance); 0 when the first flag is at the onset.
-Precision
-    Share of flag runs that are true. A flag run is true when an event of the same foot and
-    stance overlaps it or starts at most ``precision_window`` after the run ends. One slip
-    can make several runs true; a run after the last slip of its stance is false.
-False alarms per step
-    Flag runs that are not true, divided by the number of steps.
-Controller utilization
-    Flagged time divided by stance time (the paper's figure: about 54 % in its experiment,
-    section 6).
-Friction estimate error
-    For each stance with a slip event, and each patch on which one of its events started:
-    ``mu_estimate`` at the last tick of the stance on that patch (with a finite estimate)
-    minus the true mu of the stance on that patch, weighted by the true normal force over
-    its ticks in true contact. The end of the stance is the value the predictor holds
-    through the swing (Eq. 52) and starts the next stance with, i.e. what it learned from the
-    slip; a median over the stance would mix in the convergence right after the onset and
-    weigh long stances more. Reported: mean absolute error, mean (signed) error, per patch.
-Lower bound
-    Where a foot never slipped on a patch (no event of that foot started on it), its
-    estimate can only be a lower bound of the true coefficient: the share of its stance
-    ticks in true contact on that patch, with finite values, where
-    ``mu_estimate <= true_mu + lower_bound_tolerance``.
-Walking
-    ``fell`` (any tick), ``fall_time_s`` (``t`` of the first such tick, None), the signed
-    distance along the unit path direction (x, y) of the base displacement from the first
-    tick to the fall (or the last tick), the duration ``t_end - t_0`` (s), the mean speed
-    (distance / duration), ``time_to_goal_s`` (first tick, up to the fall, whose distance
-    reaches the goal distance, minus ``t_0``; None if never or no goal).
-
-Undefined figures (a ratio without its denominator, a median of nothing) are None, never NaN
-or 0. Totals pool both feet (sums of counts and times, not means of ratios); the keys
-``left`` and ``right`` hold the same figures per foot.
+The definitions of every figure (ticks and times, stances, slip events, flags, recall, lead
+time, precision, false alarms, the estimate's error, the lower bound, the walking figures):
+``docs/metrics.md``, "Precise definitions". Undefined figures (a ratio without its
+denominator, a median of nothing) are None, never NaN or 0.
 """
 
 from __future__ import annotations
