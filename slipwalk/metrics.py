@@ -41,6 +41,7 @@ from slipwalk.metrics_config import MetricsConfig
 
 __all__ = [
     "FOOT_COLUMNS",
+    "ONE_FLOOR_SPREAD",
     "REQUIRED_COLUMNS",
     "TIME_TOLERANCE",
     "MetricsConfig",
@@ -54,8 +55,6 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 IndexArray = npt.NDArray[np.intp]
-
-"""The feet, as the prefix of their columns."""
 
 FOOT_COLUMNS: tuple[str, ...] = (
     "stance",
@@ -77,6 +76,9 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
 )
 """Every column :func:`compute_metrics` reads."""
 
+#: The largest spread of a stance's true mu that is still one floor (the log's float32 of one
+#: body's coefficient does not move; a sole across two floors reads a mixture).
+ONE_FLOOR_SPREAD = 1e-6
 TIME_TOLERANCE = 1e-9
 """Tolerance (s) of the comparisons of durations and times, for the rounding of ``t``."""
 
@@ -143,6 +145,9 @@ class MuError:
         estimate: ``mu_estimate`` at that tick (1).
         true_mu: Normal-force-weighted true mu of the stance on the patch (1).
         error: ``estimate - true_mu`` (1); > 0 overestimates the available friction.
+        one_floor: The sole touched one floor only over those ticks (its true mu, one body's
+            coefficient, never moved); False for a sole across a patch edge, whose true mu
+            is a mixture that moves with the centre of pressure.
     """
 
     foot: str
@@ -152,6 +157,7 @@ class MuError:
     estimate: float
     true_mu: float
     error: float
+    one_floor: bool = True
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON-ready form."""
@@ -163,6 +169,7 @@ class MuError:
             "estimate": self.estimate,
             "true_mu": self.true_mu,
             "error": self.error,
+            "one_floor": self.one_floor,
         }
 
 
@@ -480,6 +487,7 @@ def _mu_errors(
         k = int(candidates[-1])
         reference = float(np.sum(mu[used] * weight[used]) / np.sum(weight[used]))
         value = float(estimate[k])
+        spread = float(np.max(mu[used]) - np.min(mu[used]))
         out.append(
             MuError(
                 foot=name,
@@ -489,6 +497,7 @@ def _mu_errors(
                 estimate=value,
                 true_mu=reference,
                 error=value - reference,
+                one_floor=spread <= ONE_FLOOR_SPREAD,
             )
         )
     return out
@@ -542,6 +551,9 @@ def _figures(tally: _Tally) -> dict[str, Any]:
     false_alarms = tally.flag_runs - tally.true_flag_runs
     errors = np.array([e.error for e in tally.mu_errors], dtype=np.float64)
     on_patches = np.array([e.error for e in tally.mu_errors if e.patch >= 0], dtype=np.float64)
+    one_floor = np.array(
+        [e.error for e in tally.mu_errors if e.patch >= 0 and e.one_floor], dtype=np.float64
+    )
     by_patch: dict[int, list[float]] = {}
     for e in tally.mu_errors:
         by_patch.setdefault(e.patch, []).append(abs(e.error))
@@ -569,6 +581,10 @@ def _figures(tally: _Tally) -> dict[str, Any]:
         "mu_error_mae": float(np.mean(np.abs(errors))) if errors.size else None,
         "mu_error_mean": float(np.mean(errors)) if errors.size else None,
         "mu_error_mae_patches": (float(np.mean(np.abs(on_patches))) if on_patches.size else None),
+        "mu_error_mae_patches_one_floor": (
+            float(np.mean(np.abs(one_floor))) if one_floor.size else None
+        ),
+        "mu_error_patch_stances_mixed": int(on_patches.size - one_floor.size),
         "mu_error_by_patch": {str(p): float(np.mean(v)) for p, v in sorted(by_patch.items())},
         "lower_bound_samples": lb_all,
         "lower_bound_ok_share": _ratio(lb_ok, lb_all),

@@ -70,6 +70,7 @@ METRIC_FIELDS = (
     "controller_utilization",
     "mu_error_mae",
     "mu_error_mae_patches",
+    "mu_error_mae_patches_one_floor",
     "lower_bound_ok_share",
     "qp_failures",
     "slip_reactions",

@@ -276,6 +276,25 @@ def test_controller_utilization() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
+def test_mu_error_on_one_floor_and_across_two() -> None:
+    """A stance on one floor (its true mu constant) counts in the one-floor error; a stance
+    whose true mu moves (the sole across a patch edge) counts only in the pooled one."""
+    n = 1100
+    log = make_log(n, {"left": [(0, 500), (600, 1100)], "right": []}, true_mu=0.08)
+    log["left.patch"][:] = 0
+    log["left.sliding_speed"][100:150] = 0.1  # stance 0: a slip on one floor
+    log["left.mu_estimate"][:] = 0.09  # error +0.01
+    log["left.sliding_speed"][700:750] = 0.1  # stance 1: a slip across the edge
+    log["left.true_mu"][600:800] = 0.8
+    m = compute_metrics(log)
+    one, mixed = m["mu_errors"]
+    assert one["one_floor"] is True and mixed["one_floor"] is False
+    assert one["error"] == pytest.approx(0.01, abs=TOL)
+    assert m["mu_error_mae_patches_one_floor"] == pytest.approx(0.01, abs=TOL)
+    assert m["mu_error_mae_patches"] == pytest.approx((0.01 + abs(mixed["error"])) / 2, abs=TOL)
+    assert m["mu_error_patch_stances_mixed"] == 1
+
+
 def test_mu_error_where_slipped_and_lower_bound_elsewhere() -> None:
     n = 1100
     log = make_log(n, {"left": [(0, 500), (600, 1100)], "right": [(0, 1100)]})
@@ -308,6 +327,10 @@ def test_mu_error_where_slipped_and_lower_bound_elsewhere() -> None:
     assert m["mu_error_by_patch"].keys() == {"0"}
     assert m["mu_error_by_patch"]["0"] == pytest.approx(0.02, abs=TOL)
     assert m["mu_error_mae_patches"] == pytest.approx(0.02, abs=TOL)  # a patch, not the base
+    # Its true mu moved (0.2, then 0.4): a sole across two floors, not a floor of one mu.
+    assert err["one_floor"] is False
+    assert m["mu_error_mae_patches_one_floor"] is None
+    assert m["mu_error_patch_stances_mixed"] == 1
     assert m["right"]["mu_error_mae"] is None and m["right"]["mu_error_by_patch"] == {}
 
     assert m["left"]["lower_bound_ok_share_by_patch"] == {"-1": 1.0}
