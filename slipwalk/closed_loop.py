@@ -24,6 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import pybullet as pb
 
+from slipwalk.controller.reactions_config import ReactionsConfig
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.stack import RobotSpec, RobotStack
 from slipwalk.controller.walker import BaseState, WalkerOutput
@@ -34,7 +35,14 @@ from slipwalk.sim.readings import GroundTruth, SensorReading
 from slipwalk.sim.robot import RobotDescription
 from slipwalk.sim.world import World
 
-__all__ = ["ClosedLoop", "pack_true_state", "perturb_masses", "robot_model_of", "robot_spec_of"]
+__all__ = [
+    "ClosedLoop",
+    "pack_true_state",
+    "perturb_masses",
+    "robot_model_of",
+    "robot_spec_of",
+    "robot_stack_of",
+]
 
 logger = logging.getLogger(__name__)
 FloatArray = npt.NDArray[np.float64]
@@ -85,6 +93,36 @@ def robot_spec_of(description: RobotDescription) -> RobotSpec:
         foot_masses=d.foot_masses,
         ankle_in_foot=d.ankle_in_foot,
         standing_joint_positions=d.standing_joint_positions,
+    )
+
+
+def robot_stack_of(
+    settings: Settings,
+    model: RobotModel,
+    description: RobotDescription,
+    reading: SensorReading,
+    reactions: ReactionsConfig | None,
+    *,
+    base_override: BaseState | None = None,
+) -> RobotStack:
+    """The robot stack of ``settings`` on the simulated robot, from its first ``reading``
+    (``reactions`` None: a walker without slip reactions)."""
+    s = settings
+    return RobotStack(
+        model,
+        robot_spec_of(description),
+        reading,
+        estimator=s.estimator,
+        attitude=s.attitude,
+        com_estimator=s.com_estimator,
+        gait=s.gait,
+        controller=s.controller,
+        reactions=reactions,
+        dt=s.sim.dt_physics,
+        gravity=s.sim.gravity,
+        initial_base_xy=s.sim.initial_base_xy,
+        initial_yaw=s.sim.initial_yaw,
+        base_override=base_override,
     )
 
 
@@ -139,21 +177,8 @@ class ClosedLoop:
                 # The truth leaves nothing to learn: no probe (it would ask a floor whose
                 # coefficient the oracle's cones already have).
                 reactions = replace(reactions, probe=replace(reactions.probe, enabled=False))
-        self.stack = RobotStack(
-            self.model,
-            robot_spec_of(d),
-            self.reading,
-            estimator=s.estimator,
-            attitude=s.attitude,
-            com_estimator=s.com_estimator,
-            gait=s.gait,
-            controller=s.controller,
-            reactions=reactions,
-            dt=s.sim.dt_physics,
-            gravity=s.sim.gravity,
-            initial_base_xy=s.sim.initial_base_xy,
-            initial_yaw=s.sim.initial_yaw,
-            base_override=self._true_base(),
+        self.stack = robot_stack_of(
+            s, self.model, d, self.reading, reactions, base_override=self._true_base()
         )
         #: In oracle mode, the truth that replaces the predictors' estimates for the
         #: reactions (the predictors still run and are logged).

@@ -7,8 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slipwalk.closed_loop import ClosedLoop, robot_model_of, robot_spec_of
-from slipwalk.controller.stack import RobotStack
+from slipwalk.closed_loop import ClosedLoop, robot_model_of, robot_stack_of
 from slipwalk.core.config import load_config
 from slipwalk.settings import Settings
 
@@ -26,21 +25,12 @@ def test_a_second_stack_fed_the_same_readings_gives_the_same_torques(
         Settings, ROOT / "configs" / "scenarios" / f"{scenario}.toml", ["reactions.mode=slip_aware"]
     )
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
-    s = settings
-    stack = RobotStack(
+    stack = robot_stack_of(
+        settings,
         robot_model_of(loop.description),
-        robot_spec_of(loop.description),
+        loop.description,
         loop.reading,
-        estimator=s.estimator,
-        attitude=s.attitude,
-        com_estimator=s.com_estimator,
-        gait=s.gait,
-        controller=s.controller,
-        reactions=s.reactions if s.reactions.mode != "none" else None,
-        dt=s.sim.dt_physics,
-        gravity=s.sim.gravity,
-        initial_base_xy=s.sim.initial_base_xy,
-        initial_yaw=s.sim.initial_yaw,
+        settings.reactions,
     )
     swung = 0
     try:
