@@ -29,6 +29,11 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 frame); ``axes = "norm"`` runs one on the tangential magnitude, which turns the two boxes into
 a cone. ``domain = "coefficient"`` divides the tangential and friction forces by the normal
 force, so that the estimates are coefficients that survive the load moving between feet.
+
+Log replay: :func:`predict_batch` (:meth:`FootSlipPredictor.update_batch`) runs the same
+recursion compiled (:mod:`~slipwalk.estimation.predictor_kernel`, numba, imported on the first
+replay), bit-identical to :meth:`FootSlipPredictor.update` sample by sample;
+:func:`predict_batch_reference` is that per-sample loop, the reference it is tested against.
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -43,7 +49,10 @@ import numpy.typing as npt
 from slipwalk.estimation.config import EstimatorConfig
 from slipwalk.estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
 
-__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch"]
+if TYPE_CHECKING:
+    from slipwalk.estimation.predictor_kernel import KernelParams, KernelState
+
+__all__ = ["FootSlipPredictor", "PredictionLog", "predict_batch", "predict_batch_reference"]
 
 _isfinite = math.isfinite
 _sqrt = math.sqrt
@@ -354,6 +363,173 @@ class FootSlipPredictor:
                 self._since_slip += 1
         return worst
 
+    def update_batch(self, signals: Mapping[str, npt.ArrayLike]) -> PredictionLog:
+        """Process whole arrays with the compiled kernel
+        (:mod:`~slipwalk.estimation.predictor_kernel`), from the current state.
+
+        Args:
+            signals: The arguments of :meth:`update` by name, equal-length 1-D arrays
+                (see :func:`predict_batch`).
+
+        Returns:
+            The outputs after each sample; they, and the state the predictor is left in, are
+            bit-identical to calling :meth:`update` sample by sample
+            (:meth:`update_batch_reference`).
+        """
+        # numba is imported on the first replay, not by the walking stack's import.
+        from slipwalk.estimation import predictor_kernel
+
+        columns = _signal_columns(signals)
+        state = self._kernel_state()
+        trace = predictor_kernel.advance(
+            self._kernel_params(), predictor_kernel.KernelSignals(*columns), state
+        )
+        self._load_kernel_state(state)
+        return PredictionLog(
+            axis_names=self.axis_names,
+            domain=self.config.domain,
+            valid=trace.valid,
+            contact=trace.contact,
+            slip_detected=trace.slip_detected,
+            state=trace.state,
+            axis_state=trace.axis_state,
+            f_c=trace.estimates[0],
+            f_s=trace.estimates[1],
+            f_st=trace.estimates[2],
+            f_suf=trace.estimates[3],
+        )
+
+    def update_batch_reference(self, signals: Mapping[str, npt.ArrayLike]) -> PredictionLog:
+        """:meth:`update_batch` by calling :meth:`update` sample by sample (the reference)."""
+        cols = [c.tolist() for c in _signal_columns(signals)]
+        n = len(cols[0])
+        n_axes = len(self.axis_names)
+        valid = np.empty(n, dtype=np.bool_)
+        contact = np.empty(n, dtype=np.bool_)
+        detected = np.empty(n, dtype=np.bool_)
+        state = np.empty(n, dtype=np.int8)
+        axis_state = np.empty((n, n_axes), dtype=np.int8)
+        out = np.empty((4, n, n_axes), dtype=np.float64)
+        update = self.update
+        axes = self.axes
+        states = self.axis_states
+        fx, fy, fz, ax, ay, ffx, ffy, mz, rho = cols
+        for k in range(n):
+            state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k], mz[k], rho[k])
+            valid[k] = self.valid
+            contact[k] = self.contact
+            detected[k] = self.slip_detected
+            for i in range(n_axes):
+                e = axes[i]
+                out[0, k, i] = e.f_c
+                out[1, k, i] = e.f_s
+                out[2, k, i] = e.f_st
+                out[3, k, i] = e.f_suf
+                axis_state[k, i] = states[i]
+        return PredictionLog(
+            axis_names=self.axis_names,
+            domain=self.config.domain,
+            valid=valid,
+            contact=contact,
+            slip_detected=detected,
+            state=state,
+            axis_state=axis_state,
+            f_c=out[0],
+            f_s=out[1],
+            f_st=out[2],
+            f_suf=out[3],
+        )
+
+    def _kernel_params(self) -> KernelParams:
+        """The constants of this predictor for the kernel, as ``__init__`` derived them."""
+        from slipwalk.estimation.predictor_kernel import STATISTIC_CODES, KernelParams
+
+        est = self.axes[0]
+        return KernelParams(
+            norm=self._norm,
+            coefficient=self._coefficient,
+            detector_accel=self._detector_accel,
+            foot_mass=float(self._m_f),
+            accel_threshold=float(self._tr),
+            accel_bias_x=float(self._bias_x),
+            accel_bias_y=float(self._bias_y),
+            sole_force_threshold=float(self._thr_force),
+            contact_threshold=float(self._thr_contact),
+            min_normal_force=float(self._fz_min),
+            torsion_radius=float(self._rho),
+            rho_per_sample=self._rho_per_sample,
+            detection_samples=self._det_samples,
+            settle_samples=self._settle_samples,
+            hold_samples=self._hold_samples,
+            statistic=STATISTIC_CODES[self.config.slip_statistic],
+            slip_quantile=float(self._quantile),
+            static_reset=bool(self._static_reset),
+            recovery_per_sample=float(self._recovery),
+            recovery_delay_samples=self._recovery_delay_samples,
+            margin=float(est.margin),
+            ceiling=float(est.ceiling),
+        )
+
+    def _kernel_state(self) -> KernelState:
+        """This predictor's state as the kernel's arrays."""
+        from slipwalk.estimation.predictor_kernel import KernelState
+
+        buffer = np.zeros((len(self.axes), _MAX_SLIP_SAMPLES), dtype=np.float64)
+        for i, values in enumerate(self._slip_buffers):
+            buffer[i, : len(values)] = values
+        axes = self.axes
+
+        def floats(values: list[float]) -> npt.NDArray[np.float64]:
+            return np.array(values, dtype=np.float64)
+
+        def ints(*values: int) -> npt.NDArray[np.int64]:
+            return np.array(values, dtype=np.int64)
+
+        return KernelState(
+            f_c=floats([e.f_c for e in axes]),
+            f_s=floats([e.f_s for e in axes]),
+            f_st=floats([e.f_st for e in axes]),
+            f_suf=floats([e.f_suf for e in axes]),
+            stance_peak=floats(self._stance_peaks),
+            detection_count=ints(*self._det_counts),
+            axis_state=ints(*self.axis_states),
+            slip_buffer=buffer,
+            slip_length=ints(*(len(values) for values in self._slip_buffers)),
+            contact_samples=ints(self._contact_samples),
+            since_flag=ints(self._since_flag),
+            since_slip=ints(self._since_slip),
+            invalid_count=ints(self.invalid_count),
+            samples=ints(self.samples),
+            contact=np.array([self.contact], dtype=np.bool_),
+            slip_detected=np.array([self.slip_detected], dtype=np.bool_),
+            valid=np.array([self.valid], dtype=np.bool_),
+            state=ints(self.state),
+        )
+
+    def _load_kernel_state(self, state: KernelState) -> None:
+        """Take the state the kernel left (the inverse of :meth:`_kernel_state`)."""
+        for i, est in enumerate(self.axes):
+            est.f_c = float(state.f_c[i])
+            est.f_s = float(state.f_s[i])
+            est.f_st = float(state.f_st[i])
+            est.f_suf = float(state.f_suf[i])
+        self._stance_peaks = state.stance_peak.tolist()
+        self._det_counts = state.detection_count.tolist()
+        self.axis_states = state.axis_state.tolist()
+        self._slip_buffers = [
+            state.slip_buffer[i, :length].tolist()
+            for i, length in enumerate(state.slip_length.tolist())
+        ]
+        self._contact_samples = int(state.contact_samples[0])
+        self._since_flag = int(state.since_flag[0])
+        self._since_slip = int(state.since_slip[0])
+        self.invalid_count = int(state.invalid_count[0])
+        self.samples = int(state.samples[0])
+        self.contact = bool(state.contact[0])
+        self.slip_detected = bool(state.slip_detected[0])
+        self.valid = bool(state.valid[0])
+        self.state = int(state.state[0])
+
 
 @dataclass(frozen=True)
 class PredictionLog:
@@ -386,8 +562,33 @@ class PredictionLog:
         return int(np.count_nonzero(~self.valid))
 
 
+_SIGNAL_NAMES = ("fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz", "rho")
+
+
+def _signal_columns(signals: Mapping[str, npt.ArrayLike]) -> list[npt.NDArray[np.float64]]:
+    """The arguments of ``update`` as arrays, in its order: float64, C-contiguous, writeable;
+    an absent signal is NaN (``mz``: 0), as ``update``'s defaults."""
+    given: dict[str, npt.NDArray[np.float64]] = {}
+    n = -1
+    for name in _SIGNAL_NAMES:
+        if name in signals:
+            arr = np.asarray(signals[name], dtype=np.float64)
+            if arr.ndim != 1 or (n >= 0 and arr.shape[0] != n):
+                raise ValueError(f"signal {name!r} must be 1-D and as long as the others")
+            n = arr.shape[0]
+            if not (arr.flags.c_contiguous and arr.flags.writeable):
+                arr = arr.copy()  # one compiled signature for the kernel
+            given[name] = arr
+    if n < 0:
+        raise ValueError("no signals given")
+    return [
+        given[name] if name in given else np.full(n, 0.0 if name == "mz" else math.nan)
+        for name in _SIGNAL_NAMES
+    ]
+
+
 def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike]) -> PredictionLog:
-    """Run :class:`FootSlipPredictor` over whole arrays (log replay).
+    """Run :class:`FootSlipPredictor` over whole arrays (log replay), compiled.
 
     Args:
         config: The estimator configuration.
@@ -398,59 +599,18 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
             1-D arrays.
 
     Returns:
-        The per-sample outputs; bit-identical to calling ``update`` sample by sample.
+        The per-sample outputs; bit-identical to calling ``update`` sample by sample
+        (:func:`predict_batch_reference`).
+
+    Raises:
+        ValueError: no signals, or signals not 1-D or of different lengths.
     """
-    predictor = FootSlipPredictor(config)
-    names = ["fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz", "rho"]
-    cols = []
-    n = -1
-    for name in names:
-        if name in signals:
-            arr = np.asarray(signals[name], dtype=np.float64)
-            if arr.ndim != 1 or (n >= 0 and arr.shape[0] != n):
-                raise ValueError(f"signal {name!r} must be 1-D and as long as the others")
-            n = arr.shape[0]
-            cols.append(arr.tolist())
-        else:
-            cols.append(None)
-    if n < 0:
-        raise ValueError("no signals given")
-    for i, name in enumerate(names):
-        if cols[i] is None:
-            cols[i] = [0.0 if name == "mz" else math.nan] * n
-    n_axes = len(predictor.axis_names)
-    valid = np.empty(n, dtype=np.bool_)
-    contact = np.empty(n, dtype=np.bool_)
-    detected = np.empty(n, dtype=np.bool_)
-    state = np.empty(n, dtype=np.int8)
-    axis_state = np.empty((n, n_axes), dtype=np.int8)
-    out = np.empty((4, n, n_axes), dtype=np.float64)
-    update = predictor.update
-    axes = predictor.axes
-    states = predictor.axis_states
-    fx, fy, fz, ax, ay, ffx, ffy, mz, rho = cols
-    for k in range(n):
-        state[k] = update(fx[k], fy[k], fz[k], ax[k], ay[k], ffx[k], ffy[k], mz[k], rho[k])
-        valid[k] = predictor.valid
-        contact[k] = predictor.contact
-        detected[k] = predictor.slip_detected
-        for i in range(n_axes):
-            e = axes[i]
-            out[0, k, i] = e.f_c
-            out[1, k, i] = e.f_s
-            out[2, k, i] = e.f_st
-            out[3, k, i] = e.f_suf
-            axis_state[k, i] = states[i]
-    return PredictionLog(
-        axis_names=predictor.axis_names,
-        domain=config.domain,
-        valid=valid,
-        contact=contact,
-        slip_detected=detected,
-        state=state,
-        axis_state=axis_state,
-        f_c=out[0],
-        f_s=out[1],
-        f_st=out[2],
-        f_suf=out[3],
-    )
+    return FootSlipPredictor(config).update_batch(signals)
+
+
+def predict_batch_reference(
+    config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike]
+) -> PredictionLog:
+    """:func:`predict_batch` by calling ``update`` sample by sample: the slow, obvious
+    reference of the compiled replay."""
+    return FootSlipPredictor(config).update_batch_reference(signals)
