@@ -4,8 +4,8 @@ Timings are wall-clock with ``time.perf_counter`` on the current machine (a busy
 moves them by tens of per cent: read them with the load average that
 :func:`machine_info` records). The 1 kHz control budget is 1000 us per tick. The suites:
 
-* ``estimator``: the slip predictor of both feet per tick, and batch replay
-  (:func:`bench_estimator`).
+* ``estimator``: the slip predictor of both feet per tick, and batch replay, compiled and
+  against the per-sample reference loop in the same run (:func:`bench_estimator`).
 * ``controller``: a headless walk of the scenario (:func:`record_walk`): the control tick
   without the physics step (:attr:`ClosedLoop.control_us`: estimators, walker, QP), the
   physics step (:attr:`ClosedLoop.physics_us`: ``World.step``, sensors and ground truth
@@ -53,7 +53,11 @@ from slipwalk.controller.walker import Walker, WalkerOutput
 from slipwalk.controller.wbc import WholeBodyQP
 from slipwalk.core.errors import SlipwalkError
 from slipwalk.estimation.config import EstimatorConfig
-from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch
+from slipwalk.estimation.slip_predictor import (
+    FootSlipPredictor,
+    predict_batch,
+    predict_batch_reference,
+)
 from slipwalk.estimation.synthetic import SyntheticFoot, simulate_foot
 from slipwalk.settings import Settings
 from slipwalk.sim.robot import RobotDescription
@@ -164,29 +168,53 @@ def _two_feet_ticker(cfg: EstimatorConfig, cols: list[list[float]]) -> Callable[
     return tick
 
 
+def _replay_rates(
+    replay: Callable[[EstimatorConfig, dict[str, Any]], Any],
+    cfg: EstimatorConfig,
+    signals: dict[str, Any],
+    runs: int,
+) -> list[float]:
+    """Samples per second of ``replay(cfg, signals)`` in each of ``runs`` runs."""
+    n = len(signals["fx"])
+    rates = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        replay(cfg, signals)
+        rates.append(n / (time.perf_counter() - t0))
+    return rates
+
+
 def bench_estimator(samples: int = 20000, blocks: int = 15) -> dict[str, Any]:
-    """Predictor update for both feet (us per tick) and batch replay (samples per second)."""
+    """Predictor update for both feet (us per tick) and batch replay (samples per second).
+
+    The replay is timed twice in the same run: compiled (:func:`predict_batch`, the median of
+    25 runs) and the per-sample Python loop it must equal bit for bit
+    (:func:`predict_batch_reference`, 3 runs), with their ratio. The first replay of the
+    process (numba's import and the kernel's compilation, or its load from numba's cache) is
+    timed apart (``batch_first_call_s``) and kept out of the rates.
+    """
     data = simulate_foot(SyntheticFoot(seed=1))
-    n = len(data["label"])
     cols = [list(map(float, data[c])) for c in ("fx", "fy", "fz", "ax", "ay")]
-    results: dict[str, Any] = {}
+    signals = {c: data[c] for c in ("fx", "fy", "fz", "ax", "ay")}
+    t0 = time.perf_counter()
+    predict_batch(EstimatorConfig(), signals)
+    results: dict[str, Any] = {"batch_first_call_s": time.perf_counter() - t0}
     for name, cfg in (
         ("paper_xy_force", EstimatorConfig()),
         ("norm_coefficient", EstimatorConfig(axes="norm", domain="coefficient")),
     ):
         per_tick = time_blocks(_two_feet_ticker(cfg, cols), samples // blocks, blocks)
         med = statistics.median(per_tick)
-        signals = {c: data[c] for c in ("fx", "fy", "fz", "ax", "ay")}
-        rates = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            predict_batch(cfg, signals)
-            rates.append(n / (time.perf_counter() - t0))
+        predict_batch(cfg, signals)  # warm-up
+        kernel = statistics.median(_replay_rates(predict_batch, cfg, signals, 25))
+        reference = statistics.median(_replay_rates(predict_batch_reference, cfg, signals, 3))
         results[name] = {
             "update_both_feet_us_median": med,
             "update_both_feet_us_p90": sorted(per_tick)[int(0.9 * (len(per_tick) - 1))],
             "share_of_1khz_budget": med / BUDGET_US,
-            "batch_samples_per_s_median": statistics.median(rates),
+            "batch_samples_per_s_median": kernel,
+            "batch_reference_samples_per_s_median": reference,
+            "batch_kernel_over_reference": kernel / reference,
         }
     return results
 
