@@ -39,6 +39,7 @@ replay), bit-identical to :meth:`FootSlipPredictor.update` sample by sample;
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -563,6 +564,10 @@ class PredictionLog:
 
 
 _SIGNAL_NAMES = ("fx", "fy", "fz", "ax", "ay", "ffx", "ffy", "mz", "rho")
+_KERNEL_MODULE = "slipwalk.estimation.predictor_kernel"
+#: Below this many samples :func:`predict_batch` runs the Python loop if the kernel is not
+#: loaded yet: the break-even against numba's start-up, measured at 100 000-150 000.
+KERNEL_MIN_SAMPLES = 100_000
 
 
 def _signal_columns(signals: Mapping[str, npt.ArrayLike]) -> list[npt.NDArray[np.float64]]:
@@ -602,10 +607,19 @@ def predict_batch(config: EstimatorConfig, signals: Mapping[str, npt.ArrayLike])
         The per-sample outputs; bit-identical to calling ``update`` sample by sample
         (:func:`predict_batch_reference`).
 
+    A log shorter than :data:`KERNEL_MIN_SAMPLES` replays through ``update`` unless the
+    kernel is already loaded in this process: numba's start-up (about 1 s) costs more than
+    the Python loop takes for it. The bits are the same either way.
+
     Raises:
         ValueError: no signals, or signals not 1-D or of different lengths.
     """
-    return FootSlipPredictor(config).update_batch(signals)
+    predictor = FootSlipPredictor(config)
+    if _KERNEL_MODULE not in sys.modules:
+        n = max((np.size(signals[name]) for name in _SIGNAL_NAMES if name in signals), default=0)
+        if n < KERNEL_MIN_SAMPLES:
+            return predictor.update_batch_reference(signals)
+    return predictor.update_batch(signals)
 
 
 def predict_batch_reference(

@@ -388,7 +388,7 @@ def test_importing_the_predictor_does_not_import_numba() -> None:
 _UNCACHED = """
 import logging
 from slipwalk.estimation.config import EstimatorConfig
-from slipwalk.estimation.slip_predictor import predict_batch, predict_batch_reference
+from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch_reference
 
 messages = []
 handler = logging.Handler()
@@ -399,10 +399,34 @@ logger.setLevel(logging.INFO)
 cfg = EstimatorConfig(slip_statistic="median")
 sig = {"fx": [1.0, 50.0, 20.0], "fy": [0.0, 3.0, 1.0], "fz": [400.0, 400.0, 1.0],
        "ax": [0.0, 2.0, 0.0], "ay": [0.0, 0.0, 0.0]}
-fast, slow = predict_batch(cfg, sig), predict_batch_reference(cfg, sig)
+fast, slow = FootSlipPredictor(cfg).update_batch(sig), predict_batch_reference(cfg, sig)
 assert (fast.f_c == slow.f_c).all() and (fast.state == slow.state).all()
 assert any("compiled in memory" in m for m in messages), messages
 """
+
+_SHORT_LOG = """
+import sys
+import numpy as np
+from slipwalk.estimation.config import EstimatorConfig
+from slipwalk.estimation.slip_predictor import (
+    KERNEL_MIN_SAMPLES, predict_batch, predict_batch_reference,
+)
+from slipwalk.estimation.synthetic import SyntheticFoot, simulate_foot
+
+data = simulate_foot(SyntheticFoot(seed=4))
+sig = {c: np.asarray(data[c])[: KERNEL_MIN_SAMPLES - 1] for c in ("fx", "fy", "fz", "ax", "ay")}
+short = predict_batch(EstimatorConfig(), sig)
+assert "numba" not in sys.modules, "a short log loaded the kernel"
+slow = predict_batch_reference(EstimatorConfig(), sig)
+assert (short.f_c == slow.f_c).all() and (short.state == slow.state).all()
+"""
+
+
+def test_a_short_log_replays_without_starting_numba() -> None:
+    """Below KERNEL_MIN_SAMPLES, with the kernel not loaded yet, predict_batch takes the
+    Python loop (numba's start-up would cost more than the replay): the same bits."""
+    r = _run_python(_SHORT_LOG)
+    assert r.returncode == 0, r.stderr
 
 
 def test_without_a_writable_cache_the_kernel_compiles_in_memory_quietly() -> None:
