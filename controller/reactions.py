@@ -176,7 +176,12 @@ class SlipReactions:
             probe_slipped = any(r.outcome == "slipped" for r in new)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
-        if probe_slipped and cfg.governor.attack_on != "nothing":
+        if probe_slipped and cfg.probe.on_slip == "slowest":
+            # The new floor holds less than the estimate, by how much the probe cannot tell
+            # (a sole across a patch edge reads a mixture): slow down while the other foot
+            # stands on known ground; the plan check speeds up once the floor is measured.
+            self.governor.slowest(t)
+        elif probe_slipped and cfg.governor.attack_on != "nothing":
             # the new foot slipped under the probe: a slip, not a flag to debounce
             self.governor.attack(t, slipping=True)
 

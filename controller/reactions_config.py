@@ -37,6 +37,7 @@ __all__ = [
     "PlanCheckConfig",
     "PlanCheckWindow",
     "ProbeConfig",
+    "ProbeSlipReaction",
     "ReactionsConfig",
     "ReactionsFile",
     "SlipReactionConfig",
@@ -45,6 +46,7 @@ __all__ = [
 ]
 
 PlanCheckWindow = Literal["after_lead_time", "whole_horizon"]
+ProbeSlipReaction = Literal["attack", "slowest"]
 
 
 @config_section
@@ -352,6 +354,15 @@ class ProbeConfig:
         doc="while it probes, the new foot's cone in the QP is at least cone_headroom * ratio "
         "(the floor is asked, not the estimate)",
         ge=1.0,
+    )
+    on_slip: ProbeSlipReaction = setting(
+        "attack",
+        unit="-",
+        doc='what a probe that slipped does to the gait: "attack" (the governor\'s slip attack, '
+        'sigma * slip_attack_factor, unless governor.attack_on = "nothing"); "slowest" '
+        "(sigma_min at once: the floor ahead is worse than the estimate by an amount the "
+        "probe cannot tell, since a sole across a patch edge reads a mixture; the plan check "
+        "raises the level again as soon as a foot on the new floor measures it)",
     )
 
 

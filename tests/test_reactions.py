@@ -143,3 +143,45 @@ def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
     # The same slip continuing is one reaction, not one per tick.
     reactions.update(sample.t + DT, stance, estimates, measured_com, sample.com_velocity_in_world)
     assert reactions.slip_reactions == 1
+
+
+def _probe_slip(on_slip: str) -> tuple[float, float]:
+    """Walk to the first touch-down, let its probe push the new foot, fire the detector on it
+    mid-probe: the governor's level just before and just after that tick."""
+    from slipwalk.controller.reactions_config import GovernorConfig, ProbeConfig
+
+    reactions, pattern = make(
+        probe=ProbeConfig(enabled=True, on_slip=on_slip),
+        governor=GovernorConfig(attack_on="probe_slips", sigma_min=0.3, slip_attack_factor=0.6),
+    )
+    landing = pattern.plan.steps[1]
+    t_touchdown = pattern.plan.steps[0].t_touchdown
+    new_foot = pattern.plan.steps[0].side
+    assert landing.t_double_support_start == pytest.approx(t_touchdown)
+    loads = np.array([550.0, 550.0])
+    sigma_before = 1.0
+    for k in range(round((t_touchdown + 0.2) / DT)):
+        t = k * DT
+        slipped = t >= t_touchdown + 0.045  # the probe starts 30 ms after the touch-down
+        estimates = {f: est() for f in ("left", "right")}
+        if slipped:
+            estimates[new_foot] = est(2, True, 0.8)
+        sample = pattern.update(t)
+        stance = tuple(sample.stance_sides)
+        c, v = sample.com_position_in_world, sample.com_velocity_in_world
+        sigma_before = reactions.sigma
+        reactions.update(sample.t, stance, estimates, c, v, loads)
+        if slipped:
+            break
+    assert reactions.probe is not None
+    assert [r.outcome for r in reactions.probe.records] == ["slipped"]
+    return sigma_before, reactions.sigma
+
+
+def test_a_probe_that_slips_slows_the_walk_on_that_tick() -> None:
+    """"attack": sigma times the slip attack factor; "slowest": sigma_min at once (the floor
+    ahead is worse than the estimate by an amount the probe cannot tell)."""
+    before, after = _probe_slip("attack")
+    assert before == 1.0 and after == pytest.approx(0.6)
+    before, after = _probe_slip("slowest")
+    assert before == 1.0 and after == pytest.approx(0.3)
