@@ -65,6 +65,8 @@ class ProbeRecord:
             or ``"cut"`` (the double support ended first, or the other foot's share capped
             the pair below the ratio).
         ratio_reached: The largest ratio the pair asked of the foot (1).
+        ratio_asked: The ratio the probe was to ask (1): ``config.ratio``, or what
+            :meth:`FrictionProbe.ask` set.
     """
 
     foot: str
@@ -72,6 +74,7 @@ class ProbeRecord:
     t_end: float
     outcome: ProbeOutcome
     ratio_reached: float
+    ratio_asked: float
 
 
 class FrictionProbe:
@@ -95,6 +98,15 @@ class FrictionProbe:
         self._fall_from = 0.0
         self._ratio_reached = 0.0
         self._stance_before: tuple[str, ...] = FOOT_NAMES
+        #: The ratio the coming (or current) probe asks (1): ``config.ratio`` unless
+        #: :meth:`ask` set another.
+        self.ratio = config.ratio
+
+    def ask(self, ratio: float) -> None:
+        """Make the next probe ask ``ratio`` (clipped to ``(0, config.ratio]``), e.g. what
+        the coming single support of the plan needs; a probe already on keeps its ratio."""
+        if not self.active:
+            self.ratio = min(self.config.ratio, max(float(ratio), 1e-6))
 
     @property
     def active(self) -> bool:
@@ -170,7 +182,7 @@ class FrictionProbe:
             self._level = 1.0
             if t - self._t_phase >= cfg.hold_time:
                 # Held, if the pair did ask the full ratio (the other foot's share may cap it).
-                asked_all = self._ratio_reached >= (1.0 - 1e-6) * cfg.ratio
+                asked_all = self._ratio_reached >= (1.0 - 1e-6) * self.ratio
                 self._finish(t, "held" if asked_all else "cut")
                 self._fall(t)
         if self._phase == "fall":
@@ -179,11 +191,11 @@ class FrictionProbe:
                 self._phase = "done"
                 self.internal_force = None
                 return None
-        full = min(cfg.ratio * max(load_new, 0.0), cfg.other_share * mu[other] * load_other)
+        full = min(self.ratio * max(load_new, 0.0), cfg.other_share * mu[other] * load_other)
         magnitude = self._level * max(full, 0.0)
         if self._phase in ("rise", "hold"):
             self._ratio_reached = max(self._ratio_reached, magnitude / max(load_new, 1e-9))
-        mu[foot] = max(mu[foot], cfg.cone_headroom * cfg.ratio)
+        mu[foot] = max(mu[foot], cfg.cone_headroom * self.ratio)
         couple = self._level * cfg.cop_shift * max(0.0, min(load_new, load_other))
         self.internal_force = (foot, magnitude, couple) if magnitude > 0.0 else None
         return self.internal_force
@@ -195,7 +207,9 @@ class FrictionProbe:
         if self._phase not in ("rise", "hold"):
             return
         self.records.append(
-            ProbeRecord(self._foot, self._t_start, t, outcome, float(self._ratio_reached))
+            ProbeRecord(
+                self._foot, self._t_start, t, outcome, float(self._ratio_reached), self.ratio
+            )
         )
         if outcome == "slipped":
             logger.info("t = %.3f s: the %s foot slipped under the probe", t, self._foot)

@@ -147,6 +147,19 @@ class PlanCheck:
         )
         return result.required_friction, result.peak_between(t0, t0 + lead), result.t_peak
 
+    def demand_between(self, t_a: float, t_b: float) -> float:
+        """Required friction (1) of the pattern's plan over [t_a, t_b] (s), simulated from the
+        pattern's state: the peak of :math:`|\\ddot c_{xy}| / g` there (0 if the window
+        is not ahead of the pattern)."""
+        pattern = self._pattern
+        start = PreviewStart.of_pattern(pattern)
+        t0 = start.tick * pattern.dt
+        if t_b <= t0:
+            return 0.0
+        horizon = max(self._config.horizon, t_b - t0 + pattern.dt)
+        result = self._demand.required_friction(pattern.zmp_reference, start, horizon)
+        return result.peak_between(max(t_a, t0), t_b)
+
     def ensure(self, mu_estimate: float, margin: float | None = None) -> PlanVerdict:
         """Make the plan pass ``required friction <= mu_estimate - margin`` (module docstring).
 

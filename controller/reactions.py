@@ -212,7 +212,24 @@ class SlipReactions:
         # holds the robot: check the plan against it now, not check_interval later.
         if touchdown or probe_slipped or (moved and t - self._last_check_t >= cfg.check_interval):
             self._check(t, estimates, stance)
+        if touchdown and self.probe is not None and cfg.probe.ratio_source == "plan":
+            self._ask_for_the_coming_single_support(t)
         return self.mu
+
+    def _ask_for_the_coming_single_support(self, t: float) -> None:
+        """Set the new foot's probe to what the single support after this double support
+        needs in the plan as checked (``ratio_source = "plan"``): a floor that carries the
+        planned gait confirms it, instead of slipping under the nominal gait's ratio."""
+        if self.probe is None or self.check is None:
+            return
+        plan = self.pattern.plan
+        phase = plan.phase_at(t)
+        if phase.phase != "double_support" or phase.step_index >= plan.n_steps:
+            return
+        step = plan.steps[phase.step_index]
+        demand = self.check.demand_between(step.t_liftoff, step.t_touchdown)
+        probe = self.config.probe
+        self.probe.ask(max(probe.min_ratio, probe.plan_factor * demand))
 
     def _governor_state(self, e: FootEstimate) -> int:
         """What the governor reacts to: a detected slip (2), or a tends-to-slip prediction (1)

@@ -37,6 +37,7 @@ __all__ = [
     "PlanCheckConfig",
     "PlanCheckWindow",
     "ProbeConfig",
+    "ProbeRatioSource",
     "ProbeSlipReaction",
     "ReactionsConfig",
     "ReactionsFile",
@@ -47,6 +48,7 @@ __all__ = [
 
 PlanCheckWindow = Literal["after_lead_time", "whole_horizon"]
 ProbeSlipReaction = Literal["attack", "slowest"]
+ProbeRatioSource = Literal["fixed", "plan"]
 
 
 @config_section
@@ -306,6 +308,26 @@ class ProbeConfig:
         gt=0.0,
         le=1.0,
     )
+    ratio_source: ProbeRatioSource = setting(
+        "fixed",
+        unit="-",
+        doc='"fixed": every probe asks ratio; "plan": each asks what the coming single support '
+        "of the planned gait needs (the plan check's max |c''| / g over it, at the "
+        "touch-down, times plan_factor), between min_ratio and ratio",
+    )
+    plan_factor: float = setting(
+        1.25,
+        unit="1",
+        doc='with ratio_source = "plan": the probe asks this many times the planned demand',
+        ge=1.0,
+    )
+    min_ratio: float = setting(
+        0.04,
+        unit="1",
+        doc='with ratio_source = "plan": the least a probe asks',
+        gt=0.0,
+        le=1.0,
+    )
     min_load: float = setting(
         150.0,
         unit="N",
@@ -364,6 +386,14 @@ class ProbeConfig:
         "probe cannot tell, since a sole across a patch edge reads a mixture; the plan check "
         "raises the level again as soon as a foot on the new floor measures it)",
     )
+
+    def _check(self) -> None:
+        if self.min_ratio > self.ratio:
+            raise FieldError(
+                "min_ratio",
+                self.min_ratio,
+                f"a ratio <= ratio = {self.ratio:g} (the most a probe asks)",
+            )
 
 
 @config_section

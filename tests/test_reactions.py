@@ -4,13 +4,20 @@ immediate reaction to a slip, and the baseline doing nothing."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
 from slipwalk.controller.footsteps import Footstep
 from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions import FootEstimate, SlipReactions
-from slipwalk.controller.reactions_config import ReactionsConfig, TighteningConfig
+from slipwalk.controller.reactions_config import (
+    GovernorConfig,
+    ProbeConfig,
+    ReactionsConfig,
+    TighteningConfig,
+)
 from slipwalk.controller.walk_pattern import WalkPattern
 
 DT = 0.001
@@ -148,8 +155,6 @@ def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
 def _probe_slip(on_slip: str) -> tuple[float, float]:
     """Walk to the first touch-down, let its probe push the new foot, fire the detector on it
     mid-probe: the governor's level just before and just after that tick."""
-    from slipwalk.controller.reactions_config import GovernorConfig, ProbeConfig
-
     reactions, pattern = make(
         probe=ProbeConfig(enabled=True, on_slip=on_slip),
         governor=GovernorConfig(attack_on="probe_slips", sigma_min=0.3, slip_attack_factor=0.6),
@@ -179,9 +184,59 @@ def _probe_slip(on_slip: str) -> tuple[float, float]:
 
 
 def test_a_probe_that_slips_slows_the_walk_on_that_tick() -> None:
-    """"attack": sigma times the slip attack factor; "slowest": sigma_min at once (the floor
+    """ "attack": sigma times the slip attack factor; "slowest": sigma_min at once (the floor
     ahead is worse than the estimate by an amount the probe cannot tell)."""
     before, after = _probe_slip("attack")
     assert before == 1.0 and after == pytest.approx(0.6)
     before, after = _probe_slip("slowest")
     assert before == 1.0 and after == pytest.approx(0.3)
+
+
+def _probe_ratio_at_a_touchdown(slow_down: bool) -> tuple[float, float]:
+    """With ``ratio_source = "plan"``: the ratio the probe of a touch-down is set to, and the
+    peak |c''| / g of the single support after it, from the pattern itself stepped forward
+    tick by tick on a copy (the slow, obvious reference of the plan check's simulation)."""
+    reactions, pattern = make(probe=ProbeConfig(enabled=True, ratio_source="plan"))
+    assert reactions.probe is not None and reactions.governor is not None
+    plan = pattern.plan
+    if slow_down:
+        reactions.governor.slowest(0.0)  # lands after the lead time: steps 2 on are slower
+    index = next(
+        s.index for s in plan.steps if s.t_double_support_start > plan.replan_lead_time + 1.0
+    )
+    k = 0
+    while k * DT < plan.steps[index].t_double_support_start + 1.5 * DT:  # the touch-down tick
+        _tick_reactions(reactions, pattern, k * DT)
+        k += 1
+    step = plan.steps[index]  # as the governor's edits left it
+    ratio = reactions.probe.ratio
+    ahead = copy.deepcopy(pattern)
+    peak = 0.0
+    while k * DT < step.t_touchdown + 0.5 * DT:
+        s = ahead.update(k * DT)
+        if k * DT >= step.t_liftoff - 0.5 * DT:
+            a = s.com_acceleration_in_world
+            peak = max(peak, float(np.hypot(a[0], a[1])) / GaitConfig().gravity)
+        k += 1
+    return ratio, peak
+
+
+def _tick_reactions(reactions, pattern, t):
+    sample = pattern.update(t)
+    stance = tuple(sample.stance_sides)
+    c, v = sample.com_position_in_world, sample.com_velocity_in_world
+    loads = np.array([550.0, 550.0])
+    return reactions.update(
+        sample.t, stance, {f: est() for f in ("left", "right")}, c, v, loads
+    ), sample
+
+
+def test_a_plan_probe_asks_what_the_coming_single_support_needs() -> None:
+    """ratio = plan_factor x the peak planned |c''| / g of the coming single support, the
+    peak taken from the pattern stepped forward; a slower gait asks the floor for less."""
+    factor = ProbeConfig().plan_factor
+    nominal, peak = _probe_ratio_at_a_touchdown(slow_down=False)
+    assert nominal == pytest.approx(factor * peak, rel=1e-6)
+    slow, slow_peak = _probe_ratio_at_a_touchdown(slow_down=True)
+    assert slow == pytest.approx(max(ProbeConfig().min_ratio, factor * slow_peak), rel=1e-6)
+    assert slow < nominal < ProbeConfig().ratio
