@@ -1,9 +1,9 @@
 r"""The slip predictor's per-sample recursion, compiled, for log replay (:func:`advance`).
 
 :meth:`FootSlipPredictor.update <slipwalk.estimation.slip_predictor.FootSlipPredictor.update>`
-runs once per sample in the interpreter, 7-9 us each in a replay (110 000-150 000 samples/s).
-A replay of a long log runs the same recursion here, over whole arrays, compiled by numba
-(10-18 million samples/s on one core): every operation of ``update`` (and of
+runs once per sample in the interpreter. A replay of a long log runs the same recursion here,
+over whole arrays, compiled by numba (about a hundred times faster: the README's "Slip
+predictor" figures, `slipwalk bench --only estimator`): every operation of ``update`` (and of
 :class:`~slipwalk.estimation.friction_estimator.AxisFrictionEstimator`), in the same order, so
 that the outputs and the state it leaves are bit-identical to calling ``update`` sample by
 sample.
