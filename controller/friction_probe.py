@@ -67,6 +67,8 @@ class ProbeRecord:
         ratio_reached: The largest ratio the pair asked of the foot (1).
         ratio_asked: The ratio the probe was to ask (1): ``config.ratio``, or what
             :meth:`FrictionProbe.ask` set.
+        level_reached: The largest share of its full pair (1 at the end of the rise) the
+            probe applied: a slip at a small share is the foot's own, not the probe's.
     """
 
     foot: str
@@ -75,6 +77,7 @@ class ProbeRecord:
     outcome: ProbeOutcome
     ratio_reached: float
     ratio_asked: float
+    level_reached: float
 
 
 class FrictionProbe:
@@ -97,6 +100,7 @@ class FrictionProbe:
         self._level = 0.0
         self._fall_from = 0.0
         self._ratio_reached = 0.0
+        self._level_reached = 0.0
         self._stance_before: tuple[str, ...] = FOOT_NAMES
         #: The ratio the coming (or current) probe asks (1): ``config.ratio`` unless
         #: :meth:`ask` set another.
@@ -164,6 +168,7 @@ class FrictionProbe:
                 return None
             self._phase, self._t_phase, self._t_start = "rise", t, t
             self._ratio_reached = 0.0
+            self._level_reached = 0.0
         elif estimates[foot].slip_detected:  # let go at once: the slip is cheap if short
             self._finish(t, "slipped")
             self._phase = "done"
@@ -195,6 +200,7 @@ class FrictionProbe:
         magnitude = self._level * max(full, 0.0)
         if self._phase in ("rise", "hold"):
             self._ratio_reached = max(self._ratio_reached, magnitude / max(load_new, 1e-9))
+            self._level_reached = max(self._level_reached, self._level)
         mu[foot] = max(mu[foot], cfg.cone_headroom * self.ratio)
         couple = self._level * cfg.cop_shift * max(0.0, min(load_new, load_other))
         self.internal_force = (foot, magnitude, couple) if magnitude > 0.0 else None
@@ -208,7 +214,13 @@ class FrictionProbe:
             return
         self.records.append(
             ProbeRecord(
-                self._foot, self._t_start, t, outcome, float(self._ratio_reached), self.ratio
+                self._foot,
+                self._t_start,
+                t,
+                outcome,
+                float(self._ratio_reached),
+                self.ratio,
+                self._level_reached,
             )
         )
         if outcome == "slipped":

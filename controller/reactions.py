@@ -173,7 +173,9 @@ class SlipReactions:
             n_records = len(self.probe.records)
             self.probe.update(t, stance, loads, estimates, self.mu)
             new = self.probe.records[n_records:]
-            probe_slipped = any(r.outcome == "slipped" for r in new)
+            probe_slipped = any(
+                r.outcome == "slipped" and r.level_reached >= cfg.probe.slip_min_level for r in new
+            )
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
         if probe_slipped and cfg.probe.on_slip == "slowest":

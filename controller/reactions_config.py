@@ -377,6 +377,15 @@ class ProbeConfig:
         "(the floor is asked, not the estimate)",
         ge=1.0,
     )
+    slip_min_level: float = setting(
+        0.0,
+        unit="1",
+        doc="a slip counts as the probe's (for on_slip and the plan check) only once the pair "
+        "has reached this share of its full force; before, the foot slid on its own, as it "
+        "landed (0: every slip during a probe counts)",
+        ge=0.0,
+        le=1.0,
+    )
     on_slip: ProbeSlipReaction = setting(
         "attack",
         unit="-",

@@ -152,11 +152,14 @@ def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
     assert reactions.slip_reactions == 1
 
 
-def _probe_slip(on_slip: str) -> tuple[float, float]:
+def _probe_slip(
+    on_slip: str, slip_after: float = 0.045, slip_min_level: float = 0.0
+) -> tuple[float, float]:
     """Walk to the first touch-down, let its probe push the new foot, fire the detector on it
-    mid-probe: the governor's level just before and just after that tick."""
+    ``slip_after`` s after the touch-down (the pair starts rising 30 ms after it and takes
+    25 ms): the governor's level just before and just after that tick."""
     reactions, pattern = make(
-        probe=ProbeConfig(enabled=True, on_slip=on_slip),
+        probe=ProbeConfig(enabled=True, on_slip=on_slip, slip_min_level=slip_min_level),
         governor=GovernorConfig(attack_on="probe_slips", sigma_min=0.3, slip_attack_factor=0.6),
     )
     landing = pattern.plan.steps[1]
@@ -167,7 +170,7 @@ def _probe_slip(on_slip: str) -> tuple[float, float]:
     sigma_before = 1.0
     for k in range(round((t_touchdown + 0.2) / DT)):
         t = k * DT
-        slipped = t >= t_touchdown + 0.045  # the probe starts 30 ms after the touch-down
+        slipped = t >= t_touchdown + slip_after
         estimates = {f: est() for f in ("left", "right")}
         if slipped:
             estimates[new_foot] = est(2, True, 0.8)
@@ -189,6 +192,15 @@ def test_a_probe_that_slips_slows_the_walk_on_that_tick() -> None:
     before, after = _probe_slip("attack")
     assert before == 1.0 and after == pytest.approx(0.6)
     before, after = _probe_slip("slowest")
+    assert before == 1.0 and after == pytest.approx(0.3)
+
+
+def test_a_slip_before_the_probe_has_pushed_is_the_foots_own() -> None:
+    """With slip_min_level = 0.5, a slip 3 ms into the rise (an eighth of the pair) does not
+    count as the probe's; one at 15 ms (0.6 of it) does."""
+    before, after = _probe_slip("slowest", slip_after=0.033, slip_min_level=0.5)
+    assert before == 1.0 and after == 1.0
+    before, after = _probe_slip("slowest", slip_after=0.045, slip_min_level=0.5)
     assert before == 1.0 and after == pytest.approx(0.3)
 
 
