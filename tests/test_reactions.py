@@ -21,6 +21,7 @@ from slipwalk.controller.reactions_config import (
 from slipwalk.controller.walk_pattern import WalkPattern
 
 DT = 0.001
+LOADS = np.array([550.0, 550.0])  # N on each ankle: both feet loaded enough to probe
 
 
 def make(mode: str = "slip_aware", **cfg) -> tuple[SlipReactions, WalkPattern]:
@@ -40,12 +41,13 @@ def est(state: int = 0, detected: bool = False, mu_c: float = 0.8, margin: float
     return FootEstimate(state, detected, mu_c, mu_c - margin)
 
 
-def step(reactions, pattern, t, estimates):
+def step(reactions, pattern, t, estimates, loads=None):
+    """One tick of the pattern and the reactions (``loads``: the ankle loads, for the probe)."""
     sample = pattern.update(t)
     stance = tuple(sample.stance_sides)
     c = sample.com_position_in_world
     v = sample.com_velocity_in_world
-    return reactions.update(sample.t, stance, estimates, c, v), sample
+    return reactions.update(sample.t, stance, estimates, c, v, loads), sample
 
 
 def test_baseline_returns_the_nominal_mu_and_never_edits_the_plan() -> None:
@@ -166,7 +168,6 @@ def _probe_slip(
     t_touchdown = pattern.plan.steps[0].t_touchdown
     new_foot = pattern.plan.steps[0].side
     assert landing.t_double_support_start == pytest.approx(t_touchdown)
-    loads = np.array([550.0, 550.0])
     sigma_before = 1.0
     for k in range(round((t_touchdown + 0.2) / DT)):
         t = k * DT
@@ -174,11 +175,8 @@ def _probe_slip(
         estimates = {f: est() for f in ("left", "right")}
         if slipped:
             estimates[new_foot] = est(2, True, 0.8)
-        sample = pattern.update(t)
-        stance = tuple(sample.stance_sides)
-        c, v = sample.com_position_in_world, sample.com_velocity_in_world
         sigma_before = reactions.sigma
-        reactions.update(sample.t, stance, estimates, c, v, loads)
+        step(reactions, pattern, t, estimates, LOADS)
         if slipped:
             break
     assert reactions.probe is not None
@@ -218,29 +216,19 @@ def _probe_ratio_at_a_touchdown(slow_down: bool) -> tuple[float, float]:
     )
     k = 0
     while k * DT < plan.steps[index].t_double_support_start + 1.5 * DT:  # the touch-down tick
-        _tick_reactions(reactions, pattern, k * DT)
+        step(reactions, pattern, k * DT, {f: est() for f in ("left", "right")}, LOADS)
         k += 1
-    step = plan.steps[index]  # as the governor's edits left it
+    coming = plan.steps[index]  # as the governor's edits left it
     ratio = reactions.probe.ratio
     ahead = copy.deepcopy(pattern)
     peak = 0.0
-    while k * DT < step.t_touchdown + 0.5 * DT:
+    while k * DT < coming.t_touchdown + 0.5 * DT:
         s = ahead.update(k * DT)
-        if k * DT >= step.t_liftoff - 0.5 * DT:
+        if k * DT >= coming.t_liftoff - 0.5 * DT:
             a = s.com_acceleration_in_world
             peak = max(peak, float(np.hypot(a[0], a[1])) / GaitConfig().gravity)
         k += 1
     return ratio, peak
-
-
-def _tick_reactions(reactions, pattern, t):
-    sample = pattern.update(t)
-    stance = tuple(sample.stance_sides)
-    c, v = sample.com_position_in_world, sample.com_velocity_in_world
-    loads = np.array([550.0, 550.0])
-    return reactions.update(
-        sample.t, stance, {f: est() for f in ("left", "right")}, c, v, loads
-    ), sample
 
 
 def test_a_plan_probe_asks_what_the_coming_single_support_needs() -> None:
