@@ -20,6 +20,12 @@ slips a little, the predictor's detector fires (section 4.1) and its Coulomb est
 to the floor's; the probe lets go at once and the reactions (tightened cones, slower steps)
 act before the new foot carries the robot alone.
 
+The probe starts once both feet have carried ``min_load`` for ``settle_time`` without a
+break (a sole that bounces as it lands reads a few newtons for a millisecond or two). A load
+that drops below ``min_load`` while the pair is on lets it go (the double support may be
+ending); if the double support goes on, the probe waits for the loads to settle again and
+starts over, so that one bounce does not leave a new floor unasked for a whole step.
+
 The pair never takes the other foot beyond ``other_share`` of its own cone; while it probes,
 the new foot's cone in the QP is raised to ``cone_headroom * ratio`` if it was lower (the
 probe asks the floor, not the current estimate: after a slippery patch this is how a better
@@ -102,6 +108,7 @@ class FrictionProbe:
         self._ratio_reached = 0.0
         self._level_reached = 0.0
         self._stance_before: tuple[str, ...] = FOOT_NAMES
+        self._retry = False  # the pair was let go for a load below min_load: try again
         #: The ratio the coming (or current) probe asks (1): ``config.ratio`` unless
         #: :meth:`ask` set another.
         self.ratio = config.ratio
@@ -153,6 +160,7 @@ class FrictionProbe:
             if self.active:
                 self._finish(t, "cut")
             self._phase, self._foot, self._t_land = "wait", landed[0], t
+            self._retry = False
         if self._phase in ("idle", "done"):
             self.internal_force = None
             return None
@@ -163,6 +171,8 @@ class FrictionProbe:
         load_other = float(loads[FOOT_NAMES.index(other)])
         loaded = load_new >= cfg.min_load and load_other >= cfg.min_load
         if self._phase == "wait":
+            if not loaded:  # the settle time counts from the last tick below min_load
+                self._t_land = t
             if t - self._t_land < cfg.settle_time or not loaded:
                 self.internal_force = None
                 return None
@@ -174,9 +184,10 @@ class FrictionProbe:
             self._phase = "done"
             self.internal_force = None
             return None
-        elif not loaded and self._phase != "fall":  # the double support ends first
+        elif not loaded and self._phase != "fall":  # a bounce, or the double support ends
             self._finish(t, "cut")
             self._fall(t)
+            self._retry = True
 
         ramp = cfg.ramp_time
         if self._phase == "rise":
@@ -193,7 +204,10 @@ class FrictionProbe:
         if self._phase == "fall":
             self._level = self._fall_from * (1.0 - (t - self._t_phase) / ramp)
             if self._level <= 0.0:
-                self._phase = "done"
+                # Let go because a load dropped: start over once the loads settle again
+                # (at the end of the double support they do not, and the probe waits).
+                self._phase = "wait" if self._retry else "done"
+                self._t_land, self._retry = t, False
                 self.internal_force = None
                 return None
         full = min(self.ratio * max(load_new, 0.0), cfg.other_share * mu[other] * load_other)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -96,3 +97,42 @@ def test_no_probe_without_a_landing_or_below_the_load() -> None:
     ticks = run(probe, 100, 0.002, ("left", "right"), (1000.0, CFG.min_load - 1.0))
     assert all(x[3] is None for x in ticks)
     assert probe.records == []
+
+
+def test_a_bouncing_sole_is_probed_once_its_load_settles_again() -> None:
+    probe = FrictionProbe(CFG)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    # The new foot lands; a bounce 1 ms into the rise drops its load below min_load for
+    # 2 ms, then the double support goes on. The pair lets go, and once both loads have
+    # held min_load for settle_time again it starts over and holds the full ratio.
+    t_land = 0.002
+    t_rise = t_land + CFG.settle_time
+    ticks = []
+    for k in range(300):
+        t = t_land + k * DT
+        bounce = t_rise + 0.5 * DT < t < t_rise + 3.5 * DT
+        loads = np.array([500.0, 10.0 if bounce else 400.0])
+        mu = {"left": 0.8, "right": 0.05}
+        det = {"left": Det(), "right": Det()}
+        ticks.append(probe.update(t, ("left", "right"), loads, det, mu))
+    outcomes = [r.outcome for r in probe.records]
+    assert outcomes == ["cut", "held"]
+    first, second = probe.records
+    assert first.ratio_reached < CFG.ratio
+    # The second probe starts a settle time after the last tick of the bounce (plus the
+    # first pair's fall), and reaches the full ratio.
+    assert second.t_start >= t_rise + 3 * DT + CFG.settle_time - 1e-9
+    assert second.ratio_reached == pytest.approx(CFG.ratio)
+
+
+def test_a_probe_let_go_at_the_end_of_the_double_support_does_not_start_again() -> None:
+    probe = FrictionProbe(CFG)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    run(probe, 40, 0.002, ("left", "right"), (500.0, 400.0))  # settle, then the rise
+    # The old foot unloads for lift-off before the pair is held: cut, and no new pair while
+    # the double support lasts with the old foot below min_load.
+    ticks = run(probe, 100, 0.042, ("left", "right"), (CFG.min_load - 1.0, 800.0))
+    assert [r.outcome for r in probe.records] == ["cut"]
+    mags = [x[1] for x in ticks]
+    assert mags[-1] == 0.0
+    assert all(b <= a + 1e-12 for a, b in itertools.pairwise(mags))  # only the fall
