@@ -10,7 +10,10 @@ the same walker, the baseline.
    sufficient friction :math:`\hat\mu_{suf} = \hat\mu_c - \mu_{ms}` (Eqs. 57, 61), the
    paper's band in which the foot never slips, with the margin capped at
    :math:`(1-\rho)\hat\mu_c` (see :class:`~slipwalk.controller.reactions_config.TighteningConfig`);
-   never above the nominal value, never below the floor.
+   never above the nominal value, never below the floor. With ``tightening.new_foot =
+   "no_better_than_the_other"``, a foot that has just landed gets at most the other foot's
+   coefficient until a friction probe has held on it: a floor not yet asked is taken to be
+   no better than the one the robot stands on.
 2. **Slowing the steps.** The stance feet's states feed the
    :class:`~slipwalk.controller.slip_governor.SlipGovernor` (attack on flags, release with
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
@@ -117,6 +120,7 @@ class SlipReactions:
         self._last_check_t = -math.inf
         self._last_check_mu = mu_nominal
         self._stance_before: tuple[str, ...] = FOOT_NAMES
+        self._new_foot: str | None = None  # landed in this double support, floor not asked
         self.governor: SlipGovernor | None = None
         self.check: PlanCheck | None = None
         self.probe: FrictionProbe | None = None
@@ -168,11 +172,14 @@ class SlipReactions:
             self.mu[foot] = min(self.mu_nominal, max(floor, mu))
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
+        self._cap_the_new_foot(stance)
         probe_slipped = False
         if self.probe is not None and loads is not None:
             n_records = len(self.probe.records)
             self.probe.update(t, stance, loads, estimates, self.mu)
             new = self.probe.records[n_records:]
+            if any(r.outcome == "held" and r.foot == self._new_foot for r in new):
+                self._new_foot = None  # the new floor has answered
             probe_slipped = any(
                 r.outcome == "slipped" and r.level_reached >= cfg.probe.slip_min_level for r in new
             )
@@ -217,6 +224,22 @@ class SlipReactions:
         if touchdown and self.probe is not None and cfg.probe.ratio_source == "plan":
             self._ask_for_the_coming_single_support(t)
         return self.mu
+
+    def _cap_the_new_foot(self, stance: tuple[str, ...]) -> None:
+        """With ``tightening.new_foot = "no_better_than_the_other"``: from the touch-down of
+        a foot while the other stands, until a probe holds on it or the double support ends,
+        its cone is at most the other foot's."""
+        if len(stance) != 2:
+            self._new_foot = None
+            return
+        landed = [f for f in stance if f not in self._stance_before]
+        if len(landed) == 1:
+            self._new_foot = landed[0]
+        foot = self._new_foot
+        if foot is None or self.config.tightening.new_foot == "own":
+            return
+        other = stance[1] if stance[0] == foot else stance[0]
+        self.mu[foot] = min(self.mu[foot], self.mu[other])
 
     def _ask_for_the_coming_single_support(self, t: float) -> None:
         """Set the new foot's probe to what the single support after this double support

@@ -266,6 +266,14 @@ class TighteningConfig:
         gt=0.0,
         le=1.0,
     )
+    new_foot: Literal["own", "no_better_than_the_other"] = setting(
+        "own",
+        unit="-",
+        doc='the cone of a foot that has just landed, in its double support: "own" (its own '
+        'estimate, from where it stood a step ago); "no_better_than_the_other" (at most the '
+        "other foot's until a friction probe has held on the new floor: a floor not yet "
+        "asked is taken to be no better than the one under the robot)",
+    )
 
 
 @config_section

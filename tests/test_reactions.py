@@ -240,3 +240,40 @@ def test_a_plan_probe_asks_what_the_coming_single_support_needs() -> None:
     slow, slow_peak = _probe_ratio_at_a_touchdown(slow_down=True)
     assert slow == pytest.approx(max(ProbeConfig().min_ratio, factor * slow_peak), rel=1e-6)
     assert slow < nominal < ProbeConfig().ratio
+
+
+def _new_foot_cones(new_foot_rule: str, probe_holds: bool) -> list[tuple[float, float, float]]:
+    """Walk to the first touch-down with the new foot's estimate 0.8 and the other's 0.1:
+    per double-support tick, (time since touch-down, the new foot's mu_QP, the other's)."""
+    reactions, pattern = make(
+        tightening=TighteningConfig(new_foot=new_foot_rule, keep_share=1.0),
+        probe=ProbeConfig(enabled=probe_holds, ratio=0.05),
+    )
+    first = pattern.plan.steps[0]
+    new_foot, t_touchdown = first.side, first.t_touchdown
+    other = "right" if new_foot == "left" else "left"
+    out = []
+    for k in range(round((t_touchdown + 0.3) / DT)):
+        t = k * DT
+        estimates = {new_foot: est(0, False, 0.8, 0.0), other: est(0, False, 0.1, 0.0)}
+        mu, sample = step(reactions, pattern, t, estimates, LOADS)
+        if t >= t_touchdown - 1e-9 and len(sample.stance_sides) == 2:
+            out.append((t - t_touchdown, mu[new_foot], mu[other]))
+    return out
+
+
+def test_a_new_foot_is_no_better_than_the_other_until_its_floor_has_answered() -> None:
+    """ "own": the new foot's cone is its own estimate (0.8) from the touch-down;
+    "no_better_than_the_other": the other foot's (0.1) until a probe holds on the new foot
+    (then its own again), or for the whole double support without a probe."""
+    own = _new_foot_cones("own", probe_holds=False)
+    assert own and all(m == pytest.approx(0.8) for _, m, _ in own)
+    capped = _new_foot_cones("no_better_than_the_other", probe_holds=False)
+    assert capped and all(m == pytest.approx(o) == pytest.approx(0.1) for _, m, o in capped)
+    probed = _new_foot_cones("no_better_than_the_other", probe_holds=True)
+    # settle 30 ms, rise 25 ms, hold 15 ms: held 70 ms after the touch-down; while the pair
+    # is on, the probe opens the cone to cone_headroom * ratio.
+    before = [m for dt, m, _ in probed if dt < 0.03 - 1e-9]
+    after = [m for dt, m, _ in probed if dt > 0.07 + 0.002]
+    assert before and all(m == pytest.approx(0.1) for m in before)
+    assert after and all(m == pytest.approx(0.8) for m in after)
