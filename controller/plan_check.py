@@ -53,7 +53,7 @@ class PlanVerdict:
         ceiling: The governor's ceiling after the check (1).
         required_friction: Required friction (1) of the plan as it now stands, over the
             checked window (at sigma_min for ``"stop"``).
-        friction_limit: ``mu_estimate - margin`` (1).
+        friction_limit: ``(1 - margin_share) mu_estimate - margin`` (1).
         required_friction_within_lead: Peak over [t, t + L] (1), which edits cannot change.
         t_peak: Time (s) of the peak of the checked window.
         evaluations: Number of plans simulated.
@@ -161,7 +161,8 @@ class PlanCheck:
         return result.peak_between(max(t_a, t0), t_b)
 
     def ensure(self, mu_estimate: float, margin: float | None = None) -> PlanVerdict:
-        """Make the plan pass ``required friction <= mu_estimate - margin`` (module docstring).
+        """Make the plan pass ``required friction <= (1 - margin_share) mu_estimate - margin``
+        (module docstring).
 
         Args:
             mu_estimate: Estimated friction coefficient (1) of the floor the coming steps
@@ -180,7 +181,7 @@ class PlanCheck:
         margin = self._config.margin if margin is None else margin
         if not (math.isfinite(margin) and margin >= 0.0):
             raise PlanCheckError(f"margin = {margin!r}: must be a coefficient >= 0")
-        limit = mu_estimate - margin
+        limit = (1.0 - self._config.margin_share) * mu_estimate - margin
         governor = self._governor
         t = self._pattern.tick * self._pattern.dt
         sigma_min = governor.config.sigma_min

@@ -210,6 +210,15 @@ class PlanCheckConfig:
         "the stabilizer's feedback, the error of the estimate)",
         ge=0.0,
     )
+    margin_share: float = setting(
+        0.0,
+        unit="1",
+        doc="a share of the estimate kept as well: a plan passes if its required friction <= "
+        "(1 - margin_share) * mu_estimate - margin (the stabilizer's feedback asks a share "
+        "more than the plan, not a fixed amount)",
+        ge=0.0,
+        lt=1.0,
+    )
     shrink_factor: float = setting(
         0.85,
         unit="1",

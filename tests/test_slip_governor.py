@@ -590,6 +590,21 @@ def test_plan_check_lowers_sigma_until_the_plan_passes(gains: PreviewGains) -> N
     assert walked <= limit
 
 
+def test_plan_check_keeps_a_share_of_the_estimate(gains: PreviewGains) -> None:
+    """With margin_share, the limit is (1 - share) * estimate - margin, and the check slows
+    the walk to the same level as a plain margin that gives the same limit."""
+    nominal = _checked_walk(gains)[2].evaluate()[0]
+    estimate, margin, share = 0.9 * nominal, 0.002, 0.15
+    limit = (1.0 - share) * estimate - margin
+    _, governor, check = _checked_walk(gains, PlanCheckConfig(margin=margin, margin_share=share))
+    verdict = check.ensure(estimate)
+    assert verdict.friction_limit == pytest.approx(limit)
+    assert verdict.action == "slowed" and verdict.required_friction <= limit
+    _, plain_governor, plain = _checked_walk(gains, PlanCheckConfig(margin=estimate - limit))
+    assert plain.ensure(estimate).sigma == pytest.approx(verdict.sigma, rel=1e-12)
+    assert governor.sigma == verdict.sigma == plain_governor.sigma
+
+
 def test_plan_check_says_stop_when_even_sigma_min_fails(gains: PreviewGains) -> None:
     _, governor, check = _checked_walk(gains)
     sigma_min = governor.config.sigma_min
