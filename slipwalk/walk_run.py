@@ -23,7 +23,7 @@ import numpy.typing as npt
 
 from slipwalk.closed_loop import ClosedLoop
 from slipwalk.controller.footsteps import FootstepPlan, PlannedStep
-from slipwalk.controller.polygon import convex_hull, signed_distance_inside_polygon
+from slipwalk.controller.polygon import convex_hull_xy, signed_distance_inside_polygon_xy
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.walker import WalkerOutput
 from slipwalk.controller.wbc import friction_cone_rows
@@ -269,7 +269,8 @@ class TickLogger:
             forces = qp.forces.get(f)
             if forces is not None:
                 c["qp_force"][k] = forces.sum(axis=0)
-                c["qp_cone_margin"][k] = float(np.min(-(forces @ _cone_rows(mu, self.facets).T)))
+                margins = -(forces @ _cone_rows(mu, self.facets).T)
+                c["qp_cone_margin"][k] = float(margins.min())
             else:
                 c["qp_force"][k] = 0.0 if not in_stance else math.nan
                 c["qp_cone_margin"][k] = math.nan
@@ -309,14 +310,16 @@ def _cone_rows(mu: float, facets: int) -> FloatArray:
 
 
 def _support_distance(model: RobotModel, stance: tuple[str, ...], zmp: FloatArray) -> float:
-    """Signed distance of ``zmp`` inside the support polygon of the ``stance`` feet, where
+    """Signed distance (m) of ``zmp`` inside the support polygon of the ``stance`` feet, where
     the model puts their soles (not where the plan wanted them)."""
-    corners = [
-        model.frames[f].position_in_world[:2]
-        + model.corners_in_foot[:, :2] @ model.frames[f].rotation_to_world[:2, :2].T
-        for f in stance
-    ]
-    return signed_distance_inside_polygon(zmp, convex_hull(np.concatenate(corners)))
+    corners: list[list[float]] = []  # (x, y) of each stance sole's corners, world
+    for f in stance:
+        terms = model.frames[f]
+        xy = terms.position_in_world[:2] + model.corners_in_foot[:, :2] @ (
+            terms.rotation_to_world[:2, :2].T
+        )
+        corners += xy.tolist()
+    return signed_distance_inside_polygon_xy(float(zmp[0]), float(zmp[1]), convex_hull_xy(corners))
 
 
 def slip_reaction_latencies(log: Mapping[str, npt.NDArray[Any]]) -> tuple[FloatArray, int]:

@@ -1,0 +1,96 @@
+"""The tick's fast paths against the slow, obvious ones they replace, bit for bit.
+
+Each fast path of the closed loop (scalar Python where NumPy's per-call cost dominates, fewer
+wrapper calls, buffers reused) must give the same floats as its reference: the walk log's
+digest (``tests/test_log_digest.py``) checks one walk, these check each path on random and
+edge-case inputs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from slipwalk.closed_loop import robot_model_of
+from slipwalk.controller.polygon import (
+    convex_hull,
+    convex_hull_xy,
+    signed_distance_inside_polygon,
+    signed_distance_inside_polygon_xy,
+)
+from slipwalk.controller.robot_model import RobotModel
+from slipwalk.sim.robot import RobotDescription
+from slipwalk.walk_run import _support_distance
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@pytest.fixture(scope="module")
+def model(biped: RobotDescription) -> RobotModel:
+    return robot_model_of(biped)
+
+
+def _random_state(m: RobotModel, rng: np.random.Generator) -> tuple[FloatArray, FloatArray]:
+    """A random (q, v) about the standing posture: base anywhere, tilted, joints moved."""
+    q = m.q.copy()
+    q[:3] = rng.normal(0.0, 0.5, 3)
+    quat = rng.normal(0.0, 1.0, 4) * [0.2, 0.2, 1.0, 1.0]
+    q[3:7] = quat / np.linalg.norm(quat)
+    q[7:] = rng.normal(0.0, 0.3, m.nq - 7)
+    return q, rng.normal(0.0, 1.0, m.nv)
+
+
+def _same_bits(a: float, b: float) -> bool:
+    return np.float64(a).tobytes() == np.float64(b).tobytes()
+
+
+def _sole_points(rng: np.random.Generator, feet: int) -> FloatArray:
+    """The corners of ``feet`` random sole rectangles (m), shape (4 feet, 2)."""
+    half = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * [0.11, 0.065]
+    points = []
+    for _ in range(feet):
+        yaw = rng.uniform(-np.pi, np.pi)
+        c, s = np.cos(yaw), np.sin(yaw)
+        points.append(rng.normal(0.0, 0.15, 2) + half @ np.array([[c, -s], [s, c]]).T)
+    return np.concatenate(points)
+
+
+def test_polygon_xy_forms_give_the_array_forms_floats() -> None:
+    """Hull and signed distance on (x, y) lists against the array forms, bit for bit: random
+    points, soles, duplicates, collinear points, two points and one."""
+    rng = np.random.default_rng(3)
+    cases: list[FloatArray] = []
+    for _ in range(300):
+        cases.append(rng.normal(0.0, 0.2, (int(rng.integers(3, 10)), 2)))
+        cases.append(_sole_points(rng, int(rng.integers(1, 3))))
+    cases.append(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 1.0], [1.0, 1.0]]))
+    cases.append(np.array([[0.0, 0.0], [1.0, 1.0]]))
+    cases.append(np.array([[0.3, -0.2]]))
+    for points in cases:
+        hull = convex_hull(points)
+        hull_xy = convex_hull_xy(points.tolist())
+        assert np.array_equal(np.array(hull_xy), hull)
+        if len(hull_xy) < 3:
+            continue
+        for z in rng.normal(0.0, 0.2, (5, 2)):
+            reference = signed_distance_inside_polygon(z, hull)
+            fast = signed_distance_inside_polygon_xy(float(z[0]), float(z[1]), hull_xy)
+            assert _same_bits(fast, reference), (points, z, fast, reference)
+
+
+def test_support_distance_is_the_hull_of_the_array_forms(model: RobotModel) -> None:
+    """The log's ``support_distance`` against the array forms of the same corners, bit for
+    bit, in single and double support, over random states."""
+    rng = np.random.default_rng(11)
+    for _ in range(100):
+        model.update(*_random_state(model, rng))
+        for stance in (("left",), ("right",), ("left", "right")):
+            corners = [
+                model.frames[f].position_in_world[:2]
+                + model.corners_in_foot[:, :2] @ model.frames[f].rotation_to_world[:2, :2].T
+                for f in stance
+            ]
+            zmp = np.mean(np.concatenate(corners), axis=0) + rng.normal(0.0, 0.1, 2)
+            reference = signed_distance_inside_polygon(zmp, convex_hull(np.concatenate(corners)))
+            assert _same_bits(_support_distance(model, stance, zmp), reference)
