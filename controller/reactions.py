@@ -121,6 +121,7 @@ class SlipReactions:
         self._last_check_mu = mu_nominal
         self._stance_before: tuple[str, ...] = FOOT_NAMES
         self._new_foot: str | None = None  # landed in this double support, floor not asked
+        self._slipped_probe: tuple[str, float] | None = None  # (foot, its mu_c at the slip)
         self.governor: SlipGovernor | None = None
         self.check: PlanCheck | None = None
         self.probe: FrictionProbe | None = None
@@ -173,24 +174,35 @@ class SlipReactions:
         if len(stance) == 1 and cfg.tightening.single_support == "nominal":
             self.mu[stance[0]] = self.mu_nominal
         self._cap_the_new_foot(stance)
-        probe_slipped = False
+        probe_slipped = new_floor = False
         if self.probe is not None and loads is not None:
             n_records = len(self.probe.records)
             self.probe.update(t, stance, loads, estimates, self.mu)
             new = self.probe.records[n_records:]
             if any(r.outcome == "held" and r.foot == self._new_foot for r in new):
                 self._new_foot = None  # the new floor has answered
-            probe_slipped = any(
-                r.outcome == "slipped" and r.level_reached >= cfg.probe.slip_min_level for r in new
-            )
+            slipped = [
+                r
+                for r in new
+                if r.outcome == "slipped" and r.level_reached >= cfg.probe.slip_min_level
+            ]
+            probe_slipped = bool(slipped)
+            if slipped and cfg.probe.on_slip == "slowest_on_a_new_floor":
+                foot = slipped[0].foot
+                self._slipped_probe = (foot, estimates[foot].mu_c)
+            new_floor = self._slipped_on_a_new_floor(stance, estimates)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
-        if probe_slipped and cfg.probe.on_slip == "slowest":
+        if (probe_slipped and cfg.probe.on_slip == "slowest") or new_floor:
             # The new floor holds less than the estimate, by how much the probe cannot tell
             # (a sole across a patch edge reads a mixture): slow down while the other foot
             # stands on known ground; the plan check speeds up once the floor is measured.
+            # ("slowest_on_a_new_floor": only if the slip's estimate is well below the other
+            # foot's; on the same floor the slip measures it, and the plan check acts.)
             self.governor.slowest(t)
-        elif probe_slipped and cfg.governor.attack_on != "nothing":
+        elif (
+            probe_slipped and cfg.probe.on_slip == "attack" and cfg.governor.attack_on != "nothing"
+        ):
             # the new foot slipped under the probe: a slip, not a flag to debounce
             self.governor.attack(t, slipping=True)
 
@@ -224,6 +236,22 @@ class SlipReactions:
         if touchdown and self.probe is not None and cfg.probe.ratio_source == "plan":
             self._ask_for_the_coming_single_support(t)
         return self.mu
+
+    def _slipped_on_a_new_floor(
+        self, stance: tuple[str, ...], estimates: Mapping[str, FootEstimate]
+    ) -> bool:
+        """With ``probe.on_slip = "slowest_on_a_new_floor"``, once the estimate of the foot
+        whose probe slipped has taken the slip in (Step 5 runs when the slip ends), or the
+        double support ends first: True if it is below ``new_floor_share`` times the other
+        foot's estimate (the floor changed under this step)."""
+        if self._slipped_probe is None:
+            return False
+        foot, mu_at_slip = self._slipped_probe
+        if foot in stance and len(stance) == 2 and estimates[foot].mu_c == mu_at_slip:
+            return False  # the slip goes on
+        self._slipped_probe = None
+        other = "right" if foot == "left" else "left"
+        return estimates[foot].mu_c < self.config.probe.new_floor_share * estimates[other].mu_c
 
     def _cap_the_new_foot(self, stance: tuple[str, ...]) -> None:
         """With ``tightening.new_foot = "no_better_than_the_other"``: from the touch-down of

@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 PlanCheckWindow = Literal["after_lead_time", "whole_horizon"]
-ProbeSlipReaction = Literal["attack", "slowest"]
+ProbeSlipReaction = Literal["attack", "slowest", "slowest_on_a_new_floor"]
 ProbeRatioSource = Literal["fixed", "plan"]
 
 
@@ -410,7 +410,19 @@ class ProbeConfig:
         'sigma * slip_attack_factor, unless governor.attack_on = "nothing"); "slowest" '
         "(sigma_min at once: the floor ahead is worse than the estimate by an amount the "
         "probe cannot tell, since a sole across a patch edge reads a mixture; the plan check "
-        "raises the level again as soon as a foot on the new floor measures it)",
+        "raises the level again as soon as a foot on the new floor measures it); "
+        '"slowest_on_a_new_floor" (sigma_min only if the foot slipped below new_floor_share '
+        "times the other foot's estimate, the floor changed under this step; otherwise the "
+        "plan check against the new estimate: a foot that slips on the floor the other foot "
+        "has measured tells how much it holds)",
+    )
+    new_floor_share: float = setting(
+        0.5,
+        unit="1",
+        doc='with on_slip = "slowest_on_a_new_floor": a probe that slipped at a ratio below '
+        "this share of the other foot's estimate found a new floor",
+        gt=0.0,
+        le=1.0,
     )
 
     def _check(self) -> None:

@@ -155,7 +155,7 @@ def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
 
 
 def _probe_slip(
-    on_slip: str, slip_after: float = 0.045, slip_min_level: float = 0.0
+    on_slip: str, slip_after: float = 0.045, slip_min_level: float = 0.0, other_mu: float = 0.8
 ) -> tuple[float, float]:
     """Walk to the first touch-down, let its probe push the new foot, fire the detector on it
     ``slip_after`` s after the touch-down (the pair starts rising 30 ms after it and takes
@@ -172,7 +172,7 @@ def _probe_slip(
     for k in range(round((t_touchdown + 0.2) / DT)):
         t = k * DT
         slipped = t >= t_touchdown + slip_after
-        estimates = {f: est() for f in ("left", "right")}
+        estimates = {f: est(mu_c=0.8 if f == new_foot else other_mu) for f in ("left", "right")}
         if slipped:
             estimates[new_foot] = est(2, True, 0.8)
         sigma_before = reactions.sigma
@@ -200,6 +200,43 @@ def test_a_slip_before_the_probe_has_pushed_is_the_foots_own() -> None:
     assert before == 1.0 and after == 1.0
     before, after = _probe_slip("slowest", slip_after=0.045, slip_min_level=0.5)
     assert before == 1.0 and after == pytest.approx(0.3)
+
+
+def _probe_slip_then_estimate(other_mu: float, slip_mu: float) -> list[float]:
+    """ "slowest_on_a_new_floor": the first touch-down's probe slips 45 ms after it for 5 ms,
+    then the new foot's estimate drops to ``slip_mu`` (Step 5 at the end of the slip); the
+    other foot's estimate is ``other_mu`` throughout. The level at the tick before the slip,
+    at its last tick, and at the tick the estimate drops."""
+    reactions, pattern = make(
+        probe=ProbeConfig(enabled=True, on_slip="slowest_on_a_new_floor"),
+        governor=GovernorConfig(attack_on="probe_slips", sigma_min=0.3),
+    )
+    first = pattern.plan.steps[0]
+    new_foot, t_touchdown = first.side, first.t_touchdown
+    t_slip, t_end = t_touchdown + 0.045, t_touchdown + 0.050
+    levels = []
+    for k in range(round((t_end + 0.001) / DT) + 1):
+        t = k * DT
+        estimates = {f: est(mu_c=other_mu) for f in ("left", "right")}
+        estimates[new_foot] = est(mu_c=0.8)
+        if t_slip - 1e-9 <= t < t_end - 1e-9:
+            estimates[new_foot] = est(2, True, 0.8)
+        elif t >= t_end - 1e-9:
+            estimates[new_foot] = est(0, False, slip_mu)
+        step(reactions, pattern, t, estimates, LOADS)
+        if abs(t - (t_slip - DT)) < 1e-9 or abs(t - (t_end - DT)) < 1e-9 or abs(t - t_end) < 1e-9:
+            levels.append(reactions.sigma)
+    return levels
+
+
+def test_a_probe_slip_on_the_other_foots_floor_leaves_the_speed_to_the_plan_check() -> None:
+    """ "slowest_on_a_new_floor" waits for the slip's estimate: below half the other foot's
+    (0.1 against 0.8) the floor changed under the step, sigma_min at once; 0.1 against 0.15
+    is the floor the other foot stands on, and the level stays where the plan check puts it."""
+    before, during, after = _probe_slip_then_estimate(other_mu=0.8, slip_mu=0.1)
+    assert before == during == 1.0 and after == pytest.approx(0.3)
+    before, during, after = _probe_slip_then_estimate(other_mu=0.15, slip_mu=0.1)
+    assert before == during and after > 0.3
 
 
 def _probe_ratio_at_a_touchdown(slow_down: bool) -> tuple[float, float]:
