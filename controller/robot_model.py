@@ -161,6 +161,8 @@ class RobotModel:
         self._skew_jw = np.zeros((12, nv))
         self._corner_jac = {key: np.zeros((12, nv)) for key in FOOT_NAMES}
         self._lower = np.tril_indices(nv, -1)
+        self._lower_mask = np.tri(nv, k=-1, dtype=bool)
+        self._frame_terms = [(self.frames[key], fid) for key, fid in frames.items()]
         self.q = pin.neutral(self.model)
         self.v = np.zeros(nv)
 
@@ -205,7 +207,12 @@ class RobotModel:
     # -- per tick --------------------------------------------------------------------------
 
     def update(self, q: FloatArray, v: FloatArray) -> None:
-        """Compute every per-tick term at (q, v) into the preallocated arrays."""
+        """Compute every per-tick term at (q, v) into the preallocated arrays.
+
+        Each pinocchio result crosses into NumPy once (a frame's pose as one homogeneous
+        matrix, its drift as one 6-vector), and ``M``'s lower triangle is mirrored with one
+        masked copy: the same floats as :meth:`update_reference`, with fewer wrapper calls.
+        """
         model, data = self.model, self.data
         if q is not self.q:
             self.q[:] = q
@@ -213,6 +220,36 @@ class RobotModel:
             self.v[:] = v
         pin.computeAllTerms(model, data, q, v)
         # computeAllTerms fills the upper triangle of M only: mirror it.
+        self.M[:] = data.M
+        np.copyto(self.M, self.M.T, where=self._lower_mask)
+        self.h[:] = data.nle
+        self.com[:] = data.com[0]
+        self.com_velocity[:] = data.vcom[0]
+        self.com_jacobian[:] = data.Jcom
+        pin.updateFramePlacements(model, data)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        placements = data.oMf
+        for terms, fid in self._frame_terms:
+            pose = placements[fid].homogeneous
+            terms.position_in_world[:] = pose[:3, 3]
+            terms.rotation_to_world[:] = pose[:3, :3]
+            terms.jacobian[:] = pin.getFrameJacobian(model, data, fid, lwa)
+            np.matmul(terms.jacobian, v, out=terms.velocity)
+        # Drifts: second-order kinematics at zero acceleration.
+        pin.centerOfMass(model, data, q, v, self._zero_v)
+        self.com_drift[:] = data.acom[0]
+        for terms, fid in self._frame_terms:
+            terms.drift[:] = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector
+
+    def update_reference(self, q: FloatArray, v: FloatArray) -> None:
+        """:meth:`update` written plainly, one term at a time (the reference its tests
+        compare it with)."""
+        model, data = self.model, self.data
+        if q is not self.q:
+            self.q[:] = q
+        if v is not self.v:
+            self.v[:] = v
+        pin.computeAllTerms(model, data, q, v)
         self.M[:] = data.M
         self.M[self._lower] = self.M.T[self._lower]
         self.h[:] = data.nle
@@ -228,7 +265,6 @@ class RobotModel:
             terms.rotation_to_world[:] = placement.rotation
             terms.jacobian[:] = pin.getFrameJacobian(model, data, fid, lwa)
             terms.velocity[:] = terms.jacobian @ v
-        # Drifts: second-order kinematics at zero acceleration.
         pin.centerOfMass(model, data, q, v, self._zero_v)
         self.com_drift[:] = data.acom[0]
         for key, fid in self.frame_ids.items():

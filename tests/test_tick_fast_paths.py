@@ -94,3 +94,20 @@ def test_support_distance_is_the_hull_of_the_array_forms(model: RobotModel) -> N
             zmp = np.mean(np.concatenate(corners), axis=0) + rng.normal(0.0, 0.1, 2)
             reference = signed_distance_inside_polygon(zmp, convex_hull(np.concatenate(corners)))
             assert _same_bits(_support_distance(model, stance, zmp), reference)
+
+
+def test_model_update_gives_the_reference_terms(biped: RobotDescription) -> None:
+    """:meth:`RobotModel.update` against :meth:`RobotModel.update_reference` on two models
+    of the same robot, every term bit for bit, over random states."""
+    fast, slow = robot_model_of(biped), robot_model_of(biped)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        q, v = _random_state(fast, rng)
+        fast.update(q, v)
+        slow.update_reference(q.copy(), v.copy())
+        for name in ("M", "h", "com", "com_velocity", "com_jacobian", "com_drift"):
+            assert getattr(fast, name).tobytes() == getattr(slow, name).tobytes(), name
+        for key, terms in fast.frames.items():
+            for name in ("position_in_world", "rotation_to_world", "jacobian", "drift", "velocity"):
+                a, b = getattr(terms, name), getattr(slow.frames[key], name)
+                assert a.tobytes() == b.tobytes(), (key, name)
