@@ -322,7 +322,9 @@ class WholeBodyQP:
         """Assemble and solve the QP for the current model state (after ``model.update``)."""
         t0 = time.perf_counter()
         m, cfg = self.model, self.config
-        stance = tuple(f for f in FOOT_NAMES if f in tasks.stance)
+        stance = tasks.stance  # in FOOT_NAMES order, as the structures' keys are
+        if stance not in self._structures:
+            stance = tuple(f for f in FOOT_NAMES if f in tasks.stance)
         if not stance:
             raise ValueError("the QP needs at least one stance foot")
         st = self._structure(stance)
@@ -533,10 +535,11 @@ class WholeBodyQP:
         torques = self._torques(st, vdot, f)
         facets = forces[:, :2] @ st.facet_normals
         facets -= st.corner_cone_offset[:, None] * forces[:, 2:3]
+        # (A NaN makes max / min NaN and each test False, as np.all(x <= tol) would be.)
         if not (
-            np.all(facets <= tol)
-            and np.all(forces[:, 2] >= cfg.min_corner_force - tol)
-            and np.all(np.abs(torques) <= m.torque_limits + tol)
+            facets.max() <= tol
+            and forces[:, 2].min() >= cfg.min_corner_force - tol
+            and (np.abs(torques) <= m.torque_limits + tol).all()
         ):
             return None  # an inequality is active (or x is not finite): ProxQP's turn
         return x, torques
