@@ -376,9 +376,12 @@ class RobotStack:
         r = self.reading
         ankle = r.ankle_wrench_in_foot if self._force_model is None else self._model_wrenches()
         self.predictor_wrenches = ankle
+        # Python floats (the same arithmetic as on NumPy scalars, without their cost).
+        wrenches = ankle.tolist()
+        accels = r.foot_specific_force_in_foot.tolist()
         for i, p in enumerate(self.predictors):
-            w = ankle[i]
-            a = r.foot_specific_force_in_foot[i]
+            w = wrenches[i]
+            a = accels[i]
             torsion, rho = 0.0, math.nan
             if self._torsion:
                 px, py = centre_of_pressure(w[0], w[1], w[2], w[3], w[4], self._ankle_height)

@@ -71,11 +71,15 @@ class HoldLastValid:
         self.invalid_count = 0
 
     def __call__(self, sample: npt.ArrayLike) -> FloatArray:
+        """The sample with its non-finite elements held (a buffer, overwritten by the next
+        call)."""
         x = np.asarray(sample, dtype=np.float64)
-        ok = np.isfinite(x)
-        if ok.all():
+        # One pass over Python floats: a few times cheaper than np.isfinite(x).all() on the
+        # few elements of a sensor channel, and the same test.
+        if all(map(math.isfinite, x.ravel().tolist())):
             self.value[...] = x
         else:
+            ok = np.isfinite(x)
             self.invalid_count += 1
             self.value[ok] = x[ok]
         return self.value

@@ -205,8 +205,9 @@ class Walker:
         num = np.zeros(2)
         total = 0.0
         d = self.ankle_height
-        for i, foot in enumerate(FOOT_NAMES):
-            fx, fy, fz, mx, my, _ = reading.ankle_wrench_in_foot[i]
+        # Python floats (the same arithmetic as on NumPy scalars, without their cost).
+        for foot, wrench in zip(FOOT_NAMES, reading.ankle_wrench_in_foot.tolist(), strict=True):
+            fx, fy, fz, mx, my, _ = wrench
             if not fz > self.contact_force:
                 continue
             # CoP on the sole from the wrench at the ankle, d above the sole (foot frame).

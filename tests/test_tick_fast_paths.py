@@ -20,6 +20,7 @@ from slipwalk.controller.polygon import (
     signed_distance_inside_polygon_xy,
 )
 from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.state_estimator import HoldLastValid
 from slipwalk.sim.robot import RobotDescription
 from slipwalk.walk_run import _support_distance
 
@@ -111,3 +112,37 @@ def test_model_update_gives_the_reference_terms(biped: RobotDescription) -> None
             for name in ("position_in_world", "rotation_to_world", "jacobian", "drift", "velocity"):
                 a, b = getattr(terms, name), getattr(slow.frames[key], name)
                 assert a.tobytes() == b.tobytes(), (key, name)
+
+
+class _HoldLastValidReference:
+    """The plain form of :class:`HoldLastValid`: NumPy's finite test on every sample."""
+
+    def __init__(self, shape: int | tuple[int, ...]) -> None:
+        self.value = np.zeros(shape)
+        self.invalid_count = 0
+
+    def __call__(self, sample: FloatArray) -> FloatArray:
+        x = np.asarray(sample, dtype=np.float64)
+        ok = np.isfinite(x)
+        if ok.all():
+            self.value[...] = x
+        else:
+            self.invalid_count += 1
+            self.value[ok] = x[ok]
+        return self.value
+
+
+def test_hold_last_valid_gives_the_reference_holds() -> None:
+    """Held values and counts against the plain form, on samples with NaN, infinities, huge
+    finite values (whose sum overflows) and non-contiguous arrays."""
+    rng = np.random.default_rng(2)
+    for shape in (3, (2, 6)):
+        fast, slow = HoldLastValid(shape), _HoldLastValidReference(shape)
+        for _ in range(400):
+            x = rng.normal(0.0, 1.0, shape)
+            bad = rng.random(shape) < 0.1
+            x[bad] = rng.choice([np.nan, np.inf, -np.inf, 1e308], size=int(bad.sum()))
+            if rng.random() < 0.2:
+                x = np.asfortranarray(x)
+            assert fast(x).tobytes() == slow(x).tobytes()
+            assert fast.invalid_count == slow.invalid_count
