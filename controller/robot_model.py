@@ -116,6 +116,10 @@ class RobotModel:
         self.joint_v_select: slice | npt.NDArray[np.intp] = (
             slice(int(self._idx_v[0]), int(self._idx_v[-1]) + 1) if contiguous else self._idx_v
         )
+        contiguous_q = bool(np.all(np.diff(self._idx_q) == 1))
+        self.joint_q_select: slice | npt.NDArray[np.intp] = (
+            slice(int(self._idx_q[0]), int(self._idx_q[-1]) + 1) if contiguous_q else self._idx_q
+        )
         frames = {}
         for key, name in (
             ("left", foot_frames[0]),
@@ -184,16 +188,12 @@ class RobotModel:
         q, v = self.q, self.v
         q[0:3] = base_position_in_world
         q[3:7] = base_quaternion_xyzw
-        q[self._idx_q] = joint_positions
-        rot = pin.Quaternion(
-            float(base_quaternion_xyzw[3]),
-            float(base_quaternion_xyzw[0]),
-            float(base_quaternion_xyzw[1]),
-            float(base_quaternion_xyzw[2]),
-        ).toRotationMatrix()
-        v[0:3] = rot.T @ base_linear_velocity_in_world
-        v[3:6] = rot.T @ base_angular_velocity_in_world
-        v[self._idx_v] = joint_velocities
+        q[self.joint_q_select] = joint_positions
+        x, y, z, w = q[3:7].tolist()
+        rot_t = pin.Quaternion(w, x, y, z).toRotationMatrix().T
+        v[0:3] = rot_t @ base_linear_velocity_in_world
+        v[3:6] = rot_t @ base_angular_velocity_in_world
+        v[self.joint_v_select] = joint_velocities
         return q, v
 
     def joint_positions(self, q: FloatArray) -> FloatArray:

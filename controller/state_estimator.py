@@ -227,10 +227,10 @@ class BaseStateEstimator:
 
         # Kinematics relative to the base (base at the origin, identity orientation).
         q, v = self._q, self._v
-        q[self.model.joint_q_index] = joint_positions
+        q[self.model.joint_q_select] = joint_positions
         v[:] = 0.0
         v[3:6] = omega_base
-        v[self.model.joint_v_index] = joint_velocities
+        v[self.model.joint_v_select] = joint_velocities
         pm, data = self._pm, self._data
         pin.forwardKinematics(pm, data, q, v)
         if self.track_com:

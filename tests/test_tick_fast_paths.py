@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+import pinocchio as pin
 import pytest
 
 from slipwalk.closed_loop import robot_model_of
@@ -146,3 +147,24 @@ def test_hold_last_valid_gives_the_reference_holds() -> None:
                 x = np.asfortranarray(x)
             assert fast(x).tobytes() == slow(x).tobytes()
             assert fast.invalid_count == slow.invalid_count
+
+
+def test_pack_state_gives_the_plain_formulas(model: RobotModel) -> None:
+    """(q, v) of :meth:`RobotModel.pack_state` against the formulas written plainly (index
+    arrays, the rotation from the quaternion's elements), bit for bit."""
+    rng = np.random.default_rng(8)
+    n = model.n_joints
+    for _ in range(50):
+        quat = rng.normal(0.0, 1.0, 4)
+        quat /= np.linalg.norm(quat)
+        base = [rng.normal(0.0, 1.0, 3) for _ in range(3)]
+        joints = rng.normal(0.0, 1.0, n), rng.normal(0.0, 1.0, n)
+        q, v = model.pack_state(base[0], quat, base[1], base[2], *joints)
+        rot = pin.Quaternion(
+            float(quat[3]), float(quat[0]), float(quat[1]), float(quat[2])
+        ).toRotationMatrix()
+        q_ref, v_ref = np.zeros(model.nq), np.zeros(model.nv)
+        q_ref[:3], q_ref[3:7], q_ref[model.joint_q_index] = base[0], quat, joints[0]
+        v_ref[:3], v_ref[3:6] = rot.T @ base[1], rot.T @ base[2]
+        v_ref[model.joint_v_index] = joints[1]
+        assert q.tobytes() == q_ref.tobytes() and v.tobytes() == v_ref.tobytes()
