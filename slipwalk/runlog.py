@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -55,7 +55,15 @@ class Column:
 class RunLogWriter:
     """Append ticks to a run log; flushes a chunk every ``flush_every`` ticks.
 
-    Use :meth:`row` to get the buffers of the next tick, fill them, then :meth:`commit`.
+    A tick is given one of two ways, the same for every tick of a writer:
+
+    * column by column: fill row :attr:`index` of each of :attr:`buffers`, then
+      :meth:`commit`;
+    * whole: every column's values as one flat sequence of numbers, in column order at
+      :attr:`row_slices`, to :meth:`commit_row` (one copy into a float64 block instead of
+      one NumPy assignment per column; each column is cast to its dtype when the chunk is
+      written, the same cast as an assignment into its buffer, so the log holds the same
+      values either way).
     """
 
     def __init__(self, folder: str | Path, columns: list[Column], flush_every: int = 500):
@@ -73,6 +81,16 @@ class RunLogWriter:
         self._n = 0
         self._part = 0
         self.ticks = 0
+        slices: dict[str, slice] = {}
+        width = 0
+        for c in columns:
+            size = int(np.prod(c.shape, dtype=np.int64))
+            slices[c.name] = slice(width, width + size)
+            width += size
+        self._row_slices = slices
+        self._row_width = width
+        self._rows: npt.NDArray[np.float64] | None = None  # the block of commit_row
+        self._by_row: bool | None = None  # how this writer takes its ticks, once known
         schema = {
             "format": "slipwalk-runlog-1",
             "columns": [
@@ -98,8 +116,38 @@ class RunLogWriter:
         """Row of the buffers that the next :meth:`commit` closes."""
         return self._n
 
+    @property
+    def row_slices(self) -> Mapping[str, slice]:
+        """Column name -> where its values sit in the flat row of :meth:`commit_row` (a
+        column of shape ``(3,)`` takes 3 numbers, in C order)."""
+        return self._row_slices
+
+    @property
+    def row_width(self) -> int:
+        """How many numbers a row of :meth:`commit_row` holds."""
+        return self._row_width
+
+    def _take_ticks(self, by_row: bool) -> None:
+        if self._by_row is None:
+            self._by_row = by_row
+        elif self._by_row != by_row:
+            raise ValueError("a run log takes every tick the same way: commit() or commit_row()")
+
     def commit(self) -> None:
-        """Close the current row; write a chunk when the buffers are full."""
+        """Close the current row (its buffers filled); write a chunk when they are full."""
+        self._take_ticks(False)
+        self._close_row()
+
+    def commit_row(self, row: Sequence[float]) -> None:
+        """Log one tick given whole: :attr:`row_width` numbers (floats, ints or bools),
+        every column's values in column order (:attr:`row_slices`)."""
+        self._take_ticks(True)
+        if self._rows is None:
+            self._rows = np.zeros((self.flush_every, self.row_width))
+        self._rows[self._n] = row
+        self._close_row()
+
+    def _close_row(self) -> None:
         self._n += 1
         self.ticks += 1
         if self._n == self.flush_every:
@@ -111,7 +159,11 @@ class RunLogWriter:
             return
         path = self.folder / f"part-{self._part:06d}.npz"
         tmp = self.folder / f".part-{self._part:06d}.tmp.npz"
-        arrays: dict[str, Any] = {k: v[: self._n] for k, v in self._buffers.items()}
+        n = self._n
+        if self._rows is not None:  # each column from the block, cast as an assignment casts
+            for name, buffer in self._buffers.items():
+                buffer[:n] = self._rows[:n, self._row_slices[name]].reshape(buffer[:n].shape)
+        arrays: dict[str, Any] = {k: v[:n] for k, v in self._buffers.items()}
         np.savez(tmp, allow_pickle=False, **arrays)
         os.replace(tmp, path)
         self._part += 1

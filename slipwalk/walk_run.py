@@ -182,123 +182,137 @@ def _patch_index(patches: tuple[Any, ...], x: float, y: float) -> int:
 class TickLogger:
     """Fills one row of the walk log (:func:`log_columns`) per tick from the loop's state.
 
-    It runs inside the tick, so it looks every column up once (``self.foot_columns``: each
-    foot's arrays by their unprefixed name) and reuses the cone rows of recent mu values.
+    It runs inside the tick, so it builds the row as one list of Python numbers (a scalar
+    column at its position, an array column's ``tolist()`` in its slice) that the writer
+    takes whole (:meth:`~slipwalk.runlog.RunLogWriter.commit_row`): one NumPy copy per tick
+    instead of one assignment per column. Positions are looked up once (``self.at``,
+    ``self.span``; per foot by the unprefixed name), and the cone rows of recent mu values
+    are reused.
     """
 
     def __init__(self, loop: ClosedLoop, writer: RunLogWriter) -> None:
         self.loop = loop
         self.writer = writer
-        self.buf = writer.buffers
-        self.foot_columns = [
-            {
-                name.split(".", 1)[1]: array
-                for name, array in writer.buffers.items()
-                if name.startswith(f"{foot}.")
-            }
-            for foot in FOOT_NAMES
-        ]
+        self.row: list[float] = [0.0] * writer.row_width
+        scalar = {name for name, c in writer.columns.items() if c.shape == ()}
+        #: Scalar column -> its position in the row; array column -> its slice.
+        self.at = {name: s.start for name, s in writer.row_slices.items() if name in scalar}
+        self.span = {name: s for name, s in writer.row_slices.items() if name not in scalar}
+        self.foot_at = [_unprefixed(self.at, foot) for foot in FOOT_NAMES]
+        self.foot_span = [_unprefixed(self.span, foot) for foot in FOOT_NAMES]
+        #: NaN for each array column, as a list of its length.
+        self.nans = {name: [math.nan] * (s.stop - s.start) for name, s in self.span.items()}
+        self.foot_nans = [_unprefixed(self.nans, foot) for foot in FOOT_NAMES]
         self.patches = loop.world.floor.patches
         self.facets = loop.settings.controller.cone_facets
         self.coefficient = loop.settings.estimator.domain == "coefficient"
         self.contact_threshold = loop.settings.estimator.contact_threshold
 
     def write(self, t: float, out: WalkerOutput) -> None:
-        loop, b = self.loop, self.buf
-        k = self.writer.index
+        """Log the tick that started at ``t`` (s) and gave ``out``."""
+        loop, r, at, span = self.loop, self.row, self.at, self.span
         truth, reading = loop.truth, loop.reading
         qp = out.qp
-        b["t"][k] = t
-        b["fell"][k] = truth.fallen
-        b["control_us"][k] = loop.control_us
-        b["physics_us"][k] = loop.physics_us
-        b["qp_ok"][k] = qp.ok
-        b["qp_fallback"][k] = _FALLBACK_CODES[qp.fallback]
-        b["qp_iterations"][k] = qp.iterations
-        b["qp_equality_path"][k] = qp.path == "equality"
-        b["qp_solve_us"][k] = qp.solve_us
-        b["phase"][k] = 0 if out.pattern.phase == "double_support" else 1
-        b["stance_count"][k] = len(out.stance)
-        b["step_index"][k] = out.pattern.step_index
-        b["finished"][k] = out.pattern.finished
+        r[at["t"]] = t
+        r[at["fell"]] = truth.fallen
+        r[at["control_us"]] = loop.control_us
+        r[at["physics_us"]] = loop.physics_us
+        r[at["qp_ok"]] = qp.ok
+        r[at["qp_fallback"]] = _FALLBACK_CODES[qp.fallback]
+        r[at["qp_iterations"]] = qp.iterations
+        r[at["qp_equality_path"]] = qp.path == "equality"
+        r[at["qp_solve_us"]] = qp.solve_us
+        r[at["phase"]] = 0 if out.pattern.phase == "double_support" else 1
+        r[at["stance_count"]] = len(out.stance)
+        r[at["step_index"]] = out.pattern.step_index
+        r[at["finished"]] = out.pattern.finished
         reactions = loop.stack.walker.reactions
-        b["sigma"][k] = 1.0 if reactions is None else reactions.sigma
-        b["base_position"][k] = truth.base_position_in_world
-        b["base_orientation"][k] = truth.base_orientation_in_world
-        b["base_velocity"][k] = truth.base_linear_velocity_in_world
-        b["com_position"][k] = truth.com_position_in_world
-        b["com_velocity"][k] = truth.com_velocity_in_world
-        b["joint_positions"][k] = truth.joint_positions
+        r[at["sigma"]] = 1.0 if reactions is None else reactions.sigma
+        r[span["base_position"]] = truth.base_position_in_world.tolist()
+        r[span["base_orientation"]] = truth.base_orientation_in_world.tolist()
+        r[span["base_velocity"]] = truth.base_linear_velocity_in_world.tolist()
+        r[span["com_position"]] = truth.com_position_in_world.tolist()
+        r[span["com_velocity"]] = truth.com_velocity_in_world.tolist()
+        r[span["joint_positions"]] = truth.joint_positions.tolist()
         base, com_filter = loop.stack.base, loop.stack.com_estimator
-        b["est_base_position"][k] = base.position_in_world
-        b["est_base_velocity"][k] = base.linear_velocity_in_world
-        b["est_base_orientation"][k] = base.quaternion_xyzw
-        b["odometry_base_velocity"][k] = loop.stack.estimator.velocity
+        r[span["est_base_position"]] = base.position_in_world.tolist()
+        r[span["est_base_velocity"]] = base.linear_velocity_in_world.tolist()
+        r[span["est_base_orientation"]] = base.quaternion_xyzw.tolist()
+        r[span["odometry_base_velocity"]] = loop.stack.estimator.velocity.tolist()
         if com_filter is not None:
-            b["com_filter_position"][k] = com_filter.com_position
-            b["com_filter_velocity"][k] = com_filter.com_velocity
-            b["com_filter_base_velocity"][k] = com_filter.base_velocity_in_world
+            r[span["com_filter_position"]] = com_filter.com_position.tolist()
+            r[span["com_filter_velocity"]] = com_filter.com_velocity.tolist()
+            r[span["com_filter_base_velocity"]] = com_filter.base_velocity_in_world.tolist()
         else:
-            b["com_filter_position"][k] = math.nan
-            b["com_filter_velocity"][k] = math.nan
-            b["com_filter_base_velocity"][k] = math.nan
-        b["est_com_position"][k] = loop.model.com
-        b["com_reference"][k] = out.pattern.com_position_in_world
-        b["zmp_reference"][k] = out.pattern.zmp_ref_in_world
-        b["zmp_command"][k] = out.zmp_command_in_world
+            for name in ("com_filter_position", "com_filter_velocity", "com_filter_base_velocity"):
+                r[span[name]] = self.nans[name]
+        r[span["est_com_position"]] = loop.model.com.tolist()
+        r[span["com_reference"]] = out.pattern.com_position_in_world.tolist()
+        r[span["zmp_reference"]] = out.pattern.zmp_ref_in_world.tolist()
+        r[span["zmp_command"]] = out.zmp_command_in_world.tolist()
         zmp = out.zmp_measured_in_world
-        b["zmp_measured"][k] = zmp
-        b["support_distance"][k] = (
+        zx, zy = zmp.tolist()
+        r[span["zmp_measured"]] = [zx, zy]
+        r[at["support_distance"]] = (
             _support_distance(loop.model, out.stance, zmp)
-            if math.isfinite(zmp[0]) and math.isfinite(zmp[1])
+            if math.isfinite(zx) and math.isfinite(zy)
             else math.nan
         )
         stance_sides = out.pattern.stance_sides
         pair = out.internal_force
+        wrenches = reading.ankle_wrench_in_foot.tolist()
+        accels = reading.foot_specific_force_in_foot.tolist()
         for i, f in enumerate(FOOT_NAMES):
-            c = self.foot_columns[i]
+            fa, fs = self.foot_at[i], self.foot_span[i]
             ft = truth.feet[i]
-            c["planned_stance"][k] = f in stance_sides
+            r[fa["planned_stance"]] = f in stance_sides
             in_stance = f in out.stance
-            c["stance"][k] = in_stance
-            c["wrench"][k] = reading.ankle_wrench_in_foot[i]
-            c["foot_accel"][k] = reading.foot_specific_force_in_foot[i]
+            r[fa["stance"]] = in_stance
+            r[fs["wrench"]] = wrenches[i]
+            r[fs["foot_accel"]] = accels[i]
             mu = out.mu[f]
-            c["mu_qp"][k] = mu
-            c["probe_force"][k] = pair[1] if pair is not None and pair[0] == f else 0.0
+            r[fa["mu_qp"]] = mu
+            r[fa["probe_force"]] = pair[1] if pair is not None and pair[0] == f else 0.0
             forces = qp.forces.get(f)
             if forces is not None:
-                c["qp_force"][k] = forces.sum(axis=0)
+                r[fs["qp_force"]] = forces.sum(axis=0).tolist()
                 margins = -(forces @ _cone_rows(mu, self.facets).T)
-                c["qp_cone_margin"][k] = float(margins.min())
+                r[fa["qp_cone_margin"]] = float(margins.min())
             else:
-                c["qp_force"][k] = 0.0 if not in_stance else math.nan
-                c["qp_cone_margin"][k] = math.nan
-            c["true_contact"][k] = ft.in_contact
-            c["true_force"][k] = ft.force_in_world
-            c["true_normal_force"][k] = ft.normal_force
-            c["true_tangential_force"][k] = ft.tangential_force
-            c["sliding_speed"][k] = ft.sliding_speed
-            c["true_mu"][k] = ft.mu
-            c["true_mu_static"][k] = ft.mu_static
-            p = ft.sole_position_in_world
-            c["sole_position"][k] = p
-            c["patch"][k] = _patch_index(self.patches, float(p[0]), float(p[1]))
+                r[fs["qp_force"]] = (
+                    [0.0, 0.0, 0.0] if not in_stance else self.foot_nans[i]["qp_force"]
+                )
+                r[fa["qp_cone_margin"]] = math.nan
+            r[fa["true_contact"]] = ft.in_contact
+            r[fs["true_force"]] = ft.force_in_world.tolist()
+            r[fa["true_normal_force"]] = ft.normal_force
+            r[fa["true_tangential_force"]] = ft.tangential_force
+            r[fa["sliding_speed"]] = ft.sliding_speed
+            r[fa["true_mu"]] = ft.mu
+            r[fa["true_mu_static"]] = ft.mu_static
+            px, py, pz = ft.sole_position_in_world.tolist()
+            r[fs["sole_position"]] = [px, py, pz]
+            r[fa["patch"]] = _patch_index(self.patches, px, py)
             pred = loop.stack.predictors[i]
-            c["est_contact"][k] = pred.contact
-            c["slip_detected"][k] = pred.slip_detected
-            c["state"][k] = pred.state
-            mu_c = min(axis.f_c for axis in pred.axes)
+            r[fa["est_contact"]] = pred.contact
+            r[fa["slip_detected"]] = pred.slip_detected
+            r[fa["state"]] = pred.state
+            axes = pred.axes
+            mu_c = min(axis.f_c for axis in axes)
             if not self.coefficient:
-                mu_c /= max(float(reading.ankle_wrench_in_foot[i, 2]), self.contact_threshold)
-            c["mu_estimate"][k] = mu_c
-            est_c, est_s, est_st, est_suf = c["est_c"], c["est_s"], c["est_st"], c["est_suf"]
-            for j, axis in enumerate(pred.axes):
-                est_c[k, j] = axis.f_c
-                est_s[k, j] = axis.f_s
-                est_st[k, j] = axis.f_st
-                est_suf[k, j] = axis.f_suf
-        self.writer.commit()
+                mu_c /= max(float(wrenches[i][2]), self.contact_threshold)
+            r[fa["mu_estimate"]] = mu_c
+            r[fs["est_c"]] = [axis.f_c for axis in axes]
+            r[fs["est_s"]] = [axis.f_s for axis in axes]
+            r[fs["est_st"]] = [axis.f_st for axis in axes]
+            r[fs["est_suf"]] = [axis.f_suf for axis in axes]
+        self.writer.commit_row(r)
+
+
+def _unprefixed(by_name: Mapping[str, Any], foot: str) -> dict[str, Any]:
+    """The entries of ``foot``'s columns (``left.stance``), by their unprefixed name."""
+    prefix = f"{foot}."
+    return {k[len(prefix) :]: v for k, v in by_name.items() if k.startswith(prefix)}
 
 
 @functools.lru_cache(maxsize=16)

@@ -8,6 +8,8 @@ edge-case inputs.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
@@ -22,6 +24,7 @@ from slipwalk.controller.polygon import (
 )
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.state_estimator import HoldLastValid
+from slipwalk.runlog import Column, RunLogWriter, read_run_log
 from slipwalk.sim.robot import RobotDescription
 from slipwalk.walk_run import _support_distance
 
@@ -168,3 +171,49 @@ def test_pack_state_gives_the_plain_formulas(model: RobotModel) -> None:
         v_ref[:3], v_ref[3:6] = rot.T @ base[1], rot.T @ base[2]
         v_ref[model.joint_v_index] = joints[1]
         assert q.tobytes() == q_ref.tobytes() and v.tobytes() == v_ref.tobytes()
+
+
+def test_a_row_given_whole_logs_what_its_columns_would(tmp_path: Path) -> None:
+    """:meth:`RunLogWriter.commit_row` against filling each column's buffer and
+    :meth:`RunLogWriter.commit`: the same log, bit for bit, for every dtype of the walk log
+    (NaN, infinities, negative zero, values that round in float32, bools, small ints),
+    across chunk boundaries and a partial last chunk."""
+    columns = [
+        Column("t", (), "f8", "s", ""),
+        Column("flag", (), "?", "-", ""),
+        Column("code", (), "i1", "-", ""),
+        Column("count", (), "i2", "1", ""),
+        Column("x32", (), "f4", "m", ""),
+        Column("v64", (3,), "f8", "m", ""),
+        Column("v32", (2, 3), "f4", "N", ""),
+    ]
+    rng = np.random.default_rng(4)
+    special = [np.nan, np.inf, -np.inf, -0.0, 0.0, 1e-40, 1e30, 0.1]
+    by_column = RunLogWriter(tmp_path / "columns", columns, flush_every=7)
+    by_row = RunLogWriter(tmp_path / "rows", columns, flush_every=7)
+    assert by_row.row_width == 1 + 1 + 1 + 1 + 1 + 3 + 6
+    for _ in range(30):
+        values: dict[str, object] = {
+            "t": float(rng.normal()),
+            "flag": bool(rng.random() < 0.5),
+            "code": int(rng.integers(-3, 3)),
+            "count": int(rng.integers(0, 3000)),
+            "x32": float(rng.choice([*special, float(rng.normal())])),
+            "v64": rng.choice(special, 3) * rng.normal(1.0, 1.0, 3),
+            "v32": rng.choice(special, (2, 3)) * rng.normal(1.0, 1.0, (2, 3)),
+        }
+        row: list[float] = [0.0] * by_row.row_width
+        for name, value in values.items():
+            by_column.buffers[name][by_column.index] = value
+            s = by_row.row_slices[name]
+            row[s] = np.ravel(np.asarray(value, dtype=np.float64)).tolist()
+        by_column.commit()
+        by_row.commit_row(row)
+    by_column.close()
+    by_row.close()
+    a, b = read_run_log(tmp_path / "columns"), read_run_log(tmp_path / "rows")
+    for c in columns:
+        assert a[c.name].dtype == b[c.name].dtype and a[c.name].shape == b[c.name].shape
+        assert a[c.name].tobytes() == b[c.name].tobytes(), c.name
+    with pytest.raises(ValueError, match="the same way"):
+        by_row.commit()
