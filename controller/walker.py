@@ -45,6 +45,7 @@ from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions import FootEstimate, SlipReactions
 from slipwalk.controller.robot_model import RobotModel
 from slipwalk.controller.task_laws import (
+    dcm_com_acceleration,
     feet_mean_yaw,
     posture_acceleration,
     swing_acceleration,
@@ -273,20 +274,16 @@ class Walker:
         self.reactions_us = (t3 - t2) * 1e6
 
         # Horizontal CoM: DCM feedback around the preview reference.
-        w = self.omega
-        c, cd = m.com, m.com_velocity
-        c_ref = sample.com_position_in_world
-        cd_ref = sample.com_velocity_in_world
-        xi = c[:2] + cd[:2] / w
-        xi_ref = c_ref[:2] + cd_ref[:2] / w
-        p_ref = sample.zmp_model_in_world
-        self._zmp_cmd[:] = p_ref + (1.0 + cfg.dcm_gain / w) * (xi - xi_ref)
         acc = self._com_acc
-        acc[:2] = w * w * (c[:2] - self._zmp_cmd)
-        acc[2] = (
-            sample.com_acceleration_in_world[2]
-            + cfg.com.kp * (c_ref[2] - c[2])
-            + cfg.com.kd * (cd_ref[2] - cd[2])
+        dcm_com_acceleration(
+            m.com,
+            m.com_velocity,
+            sample,
+            self.omega,
+            cfg.dcm_gain,
+            cfg.com,
+            self._zmp_cmd,
+            acc,
         )
 
         # Trunk: level, facing the feet's mean yaw.

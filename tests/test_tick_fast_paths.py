@@ -9,6 +9,7 @@ edge-case inputs.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import numpy.typing as npt
@@ -16,14 +17,23 @@ import pinocchio as pin
 import pytest
 
 from slipwalk.closed_loop import robot_model_of
+from slipwalk.controller.config import TaskGains
 from slipwalk.controller.polygon import (
     convex_hull,
     convex_hull_xy,
     signed_distance_inside_polygon,
     signed_distance_inside_polygon_xy,
 )
-from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.robot_model import FrameTerms, RobotModel
 from slipwalk.controller.state_estimator import HoldLastValid
+from slipwalk.controller.task_laws import (
+    dcm_com_acceleration,
+    dcm_com_acceleration_reference,
+    swing_acceleration,
+    swing_acceleration_reference,
+    trunk_acceleration,
+    trunk_acceleration_reference,
+)
 from slipwalk.runlog import Column, RunLogWriter, read_run_log
 from slipwalk.sim.robot import RobotDescription
 from slipwalk.walk_run import _support_distance
@@ -217,3 +227,48 @@ def test_a_row_given_whole_logs_what_its_columns_would(tmp_path: Path) -> None:
         assert a[c.name].tobytes() == b[c.name].tobytes(), c.name
     with pytest.raises(ValueError, match="the same way"):
         by_row.commit()
+
+
+def test_task_laws_give_the_array_forms_floats() -> None:
+    """The DCM feedback, the trunk law and the swing law on Python floats against their array
+    forms, bit for bit, on random states, references and gains."""
+    rng = np.random.default_rng(9)
+
+    def vec(n: int) -> FloatArray:
+        return rng.normal(0.0, 1.0, n)
+
+    for _ in range(200):
+        gains = TaskGains(kp=float(rng.uniform(0, 400)), kd=float(rng.uniform(0, 40)))
+        rot = pin.exp3(vec(3))
+        frame = FrameTerms(vec(3), rot, np.zeros((6, 18)), vec(6), vec(6))
+        target = SimpleNamespace(
+            position_in_world=vec(3),
+            linear_velocity_in_world=vec(3),
+            linear_acceleration_in_world=vec(3),
+            angular_velocity_in_world=vec(3),
+            angular_acceleration_in_world=vec(3),
+            yaw_in_world=float(rng.uniform(-4, 4)),
+        )
+        sample = SimpleNamespace(
+            com_position_in_world=vec(3),
+            com_velocity_in_world=vec(3),
+            com_acceleration_in_world=vec(3),
+            zmp_model_in_world=vec(2),
+        )
+        fast, slow = np.zeros(6), np.zeros(6)
+        swing_acceleration(frame, target, gains, fast)  # type: ignore[arg-type]
+        swing_acceleration_reference(frame, target, gains, slow)  # type: ignore[arg-type]
+        assert fast.tobytes() == slow.tobytes()
+        yaw = target.yaw_in_world
+        assert (
+            trunk_acceleration(frame, yaw, gains).tobytes()
+            == trunk_acceleration_reference(frame, yaw, gains).tobytes()
+        )
+        omega, k_dcm = float(rng.uniform(2, 5)), float(rng.uniform(0, 5))
+        zmp_fast, acc_fast, zmp_slow, acc_slow = np.zeros(2), np.zeros(3), np.zeros(2), np.zeros(3)
+        com, com_velocity = vec(3), vec(3)
+        args = (com, com_velocity, sample, omega, k_dcm, gains)
+        dcm_com_acceleration(*args, zmp_fast, acc_fast)  # type: ignore[arg-type]
+        dcm_com_acceleration_reference(*args, zmp_slow, acc_slow)  # type: ignore[arg-type]
+        assert zmp_fast.tobytes() == zmp_slow.tobytes()
+        assert acc_fast.tobytes() == acc_slow.tobytes()
