@@ -66,7 +66,7 @@ import proxsuite
 from scipy.linalg import lapack
 
 from slipwalk.controller.config import ControllerConfig
-from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.robot_model import FrameTerms, RobotModel
 from slipwalk.core.feet import FOOT_NAMES
 
 __all__ = [
@@ -151,6 +151,21 @@ def internal_force_pair(
         fa[:, 2] += dz_a
         fb[:, 2] += dz_b
     return fa, fb
+
+
+def _scaled_difference(a: FloatArray, b: FloatArray, scale: float) -> list[float]:
+    """``(a - b) * scale`` of two short vectors, element by element on Python floats."""
+    return [(x - y) * scale for x, y in zip(a.tolist(), b.tolist(), strict=True)]
+
+
+def _damped_rest(terms: FrameTerms, damping: float) -> list[float]:
+    """``-damping * v - Jdot v`` of a stance sole (its acceleration target, m/s^2 and
+    rad/s^2), element by element on Python floats."""
+    minus_damping = -damping
+    return [
+        minus_damping * v - d
+        for v, d in zip(terms.velocity.tolist(), terms.drift.tolist(), strict=True)
+    ]
 
 
 @dataclass
@@ -302,7 +317,9 @@ class WholeBodyQP:
         self._ticks_since_good = 0
         self._last_warning = -math.inf
         self._cone_factor = math.cos(math.pi / config.cone_facets)
-        self._sqrt_weights = np.sqrt([config.com.weight, config.trunk.weight, config.swing.weight])
+        self._sqrt_weights = np.sqrt(
+            [config.com.weight, config.trunk.weight, config.swing.weight]
+        ).tolist()
 
     def _structure(self, stance: tuple[str, ...]) -> _Structure:
         st = self._structures.get(stance)
@@ -349,19 +366,18 @@ class WholeBodyQP:
         jw, rw = st.task_jacobian, st.task_target
         trunk = m.frames["trunk"]
         sw = self._sqrt_weights
+        # The targets (acc - drift) sqrt(w) of 3- and 6-vectors on Python floats: the same
+        # arithmetic, element by element, without NumPy's cost per call.
         np.multiply(m.com_jacobian, sw[0], out=jw[0:3])
-        np.subtract(tasks.com_acceleration, m.com_drift, out=rw[0:3])
-        rw[0:3] *= sw[0]
+        rw[0:3] = _scaled_difference(tasks.com_acceleration, m.com_drift, sw[0])
         np.multiply(trunk.jacobian[3:], sw[1], out=jw[3:6])
-        np.subtract(tasks.trunk_angular_acceleration, trunk.drift[3:], out=rw[3:6])
-        rw[3:6] *= sw[1]
+        rw[3:6] = _scaled_difference(tasks.trunk_angular_acceleration, trunk.drift[3:], sw[1])
         rows = 6
         for foot, acc in tasks.swing_acceleration.items():
             if foot not in stance:
                 terms = m.frames[foot]
                 np.multiply(terms.jacobian, sw[2], out=jw[rows : rows + 6])
-                np.subtract(acc, terms.drift, out=rw[rows : rows + 6])
-                rw[rows : rows + 6] *= sw[2]
+                rw[rows : rows + 6] = _scaled_difference(acc, terms.drift, sw[2])
                 rows += 6
         np.matmul(jw[:rows].T, jw[:rows], out=Hv)
         np.matmul(jw[:rows].T, rw[:rows], out=gv)
@@ -389,11 +405,10 @@ class WholeBodyQP:
         A, b = st.A, st.b
         A[:6, :nv] = m.M[:6]
         np.negative(m.h[:6], out=b[:6])
-        damping = cfg.stance_damping
         for k, foot in enumerate(stance):
             terms = m.frames[foot]
             A[6 + 6 * k : 12 + 6 * k, :nv] = terms.jacobian
-            b[6 + 6 * k : 12 + 6 * k] = -damping * terms.velocity - terms.drift
+            b[6 + 6 * k : 12 + 6 * k] = _damped_rest(terms, cfg.stance_damping)
         st.full_problem = False
         t1 = time.perf_counter()
 

@@ -34,6 +34,7 @@ from slipwalk.controller.task_laws import (
     trunk_acceleration,
     trunk_acceleration_reference,
 )
+from slipwalk.controller.wbc import _damped_rest, _scaled_difference
 from slipwalk.runlog import Column, RunLogWriter, read_run_log
 from slipwalk.sim.robot import RobotDescription
 from slipwalk.walk_run import _support_distance
@@ -272,3 +273,17 @@ def test_task_laws_give_the_array_forms_floats() -> None:
         dcm_com_acceleration_reference(*args, zmp_slow, acc_slow)  # type: ignore[arg-type]
         assert zmp_fast.tobytes() == zmp_slow.tobytes()
         assert acc_fast.tobytes() == acc_slow.tobytes()
+
+
+def test_qp_targets_on_floats_give_the_array_forms_floats() -> None:
+    """The QP's task targets ``(acc - drift) sqrt(w)`` and stance targets ``-k_d v - drift``
+    on Python floats against NumPy's, bit for bit."""
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        a, b = rng.normal(0.0, 10.0, 6), rng.normal(0.0, 10.0, 6)
+        scale = float(np.sqrt(rng.uniform(0.0, 1000.0)))
+        assert np.array(_scaled_difference(a, b, scale)).tobytes() == ((a - b) * scale).tobytes()
+        terms = FrameTerms(np.zeros(3), np.eye(3), np.zeros((6, 18)), b, a)
+        damping = float(rng.uniform(0.0, 50.0))
+        reference = -damping * terms.velocity - terms.drift
+        assert np.array(_damped_rest(terms, damping)).tobytes() == reference.tobytes()
