@@ -399,3 +399,21 @@ def test_coarser_gains_keep_the_continuous_trade_off(walk: dict) -> None:
     fine = preview_gains_at_period(gains, 0.005)
     assert fine.weight_input * 0.005**2 == pytest.approx(gains.weight_input * DT_MPC**2)
     assert fine.horizon == pytest.approx(gains.horizon)
+
+
+def test_offline_benchmark_reacts_within_one_mpc_period() -> None:
+    """``python -m slipwalk.bench.mpc`` on a short window: after a drop at the peak demand the
+    MPC's CoM is under the new limit from the next MPC tick on, the current rule's is not
+    within the replan lead time (no timing checked)."""
+    from slipwalk.bench.mpc import MpcBenchSetup, bench_mpc
+
+    setup = MpcBenchSetup(dt_mpc=0.02, n_horizon=10, window=0.6, n_friction_facets=8)
+    results = bench_mpc(load_gait_config(GAIT), setup)
+    drop = results["peak_demand"]
+    assert drop["demand_at_drop"] > setup.mu_after
+    assert drop["current_rule"]["latency_s"] is None
+    assert drop["mpc_friction"]["latency_s"] == pytest.approx(setup.dt_mpc)
+    assert drop["mpc_friction"]["peak_tangential_ratio_after_drop_tick"] <= setup.mu_after * (
+        1.0 + 1e-6
+    )
+    assert drop["mpc_friction"]["unconstrained_com_difference_m"] < 1e-3
