@@ -19,9 +19,9 @@ the same walker, the baseline.
    hysteresis): a detected slip, or a tends-to-slip prediction once a slip has lowered the
    estimate (:meth:`SlipReactions._governor_state`); at each touch-down, and when the lowest
    estimate moves, the :class:`~slipwalk.controller.plan_check.PlanCheck` caps the level so that
-   the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate minus
-   a margin. Edits reach the ZMP reference after the plan's replan lead time, without a jump
-   of the CoM (preview control).
+   the planned :math:`\max |\ddot c| / g` stays below the lowest coefficient estimate (of
+   the stance feet, or of both feet: ``check_feet``) minus a margin. Edits reach the ZMP
+   reference after the plan's replan lead time, without a jump of the CoM (preview control).
 3. **Recovery.** The governor releases once the flags stop; the estimate rises back towards
    its prior at ``estimator.recovery_rate`` while no slip is seen (the extension against the
    lock-in of tightened cones that keep the forces below the estimate); the plan check then
@@ -227,7 +227,7 @@ class SlipReactions:
 
         touchdown = any(f in stance and f not in self._stance_before for f in FOOT_NAMES)
         self._stance_before = stance
-        mu_low = min(estimates[f].mu_c for f in stance) if stance else self.mu_nominal
+        mu_low = self._floor_estimate(estimates, stance)
         moved = abs(mu_low - self._last_check_mu) > cfg.check_mu_change
         # A probe that slipped has just measured the new floor, while the other foot still
         # holds the robot: check the plan against it now, not check_interval later.
@@ -236,6 +236,16 @@ class SlipReactions:
         if touchdown and self.probe is not None and cfg.probe.ratio_source == "plan":
             self._ask_for_the_coming_single_support(t)
         return self.mu
+
+    def _floor_estimate(
+        self, estimates: Mapping[str, FootEstimate], stance: tuple[str, ...]
+    ) -> float:
+        """The coefficient the plan check takes for the floor ahead: the lowest estimate of
+        the stance feet, or of both feet (``check_feet``); nominal with no foot down."""
+        if not stance:
+            return self.mu_nominal
+        feet = FOOT_NAMES if self.config.check_feet == "both" else stance
+        return min(estimates[f].mu_c for f in feet)
 
     def _slipped_on_a_new_floor(
         self, stance: tuple[str, ...], estimates: Mapping[str, FootEstimate]
@@ -306,7 +316,7 @@ class SlipReactions:
         check, governor = self.check, self.governor
         if check is None or governor is None or not stance:
             return
-        mu_low = min(estimates[f].mu_c for f in stance)
+        mu_low = self._floor_estimate(estimates, stance)
         verdict = check.ensure(mu_low)
         self.plan_checks += 1
         self._last_check_t = t

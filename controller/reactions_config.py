@@ -460,6 +460,13 @@ class ReactionsConfig:
     check_mu_change: float = setting(
         0.02, unit="1", doc="change of the lowest estimate that triggers a plan check", ge=0.0
     )
+    check_feet: Literal["stance", "both"] = setting(
+        "stance",
+        unit="-",
+        doc="whose estimates the plan check takes the lowest of: the stance feet's, or both "
+        "feet's (a lone stance foot's own estimate may come from the floor it stood on a step "
+        "ago; the swing foot's is that of the floor just walked on)",
+    )
     governor: GovernorConfig = setting(
         default_factory=GovernorConfig, unit="-", doc="the slip governor (slow-down level)"
     )

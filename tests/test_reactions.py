@@ -133,6 +133,26 @@ def test_a_low_estimate_caps_the_level_through_the_plan_check() -> None:
     assert reactions.governor.ceiling < 1.0
 
 
+def test_the_plan_check_can_take_the_swing_foots_estimate_too() -> None:
+    """A low estimate (0.1) on the foot that swings first, 0.8 on the other: with check_feet
+    = "stance" the checks of its single support see only the stance foot's 0.8, and the walk
+    keeps its pace through it; with "both" they take the 0.1 of the floor just walked on."""
+    levels = {}
+    for feet in ("stance", "both"):
+        reactions, pattern = make(check_feet=feet)
+        first = pattern.plan.steps[0]
+        swing, t_liftoff = first.side, first.t_liftoff
+        other = "right" if swing == "left" else "left"
+        for k in range(round((t_liftoff + 0.2) / DT)):
+            t = k * DT
+            # 0.8 under both feet until the lift-off, so that the first checks pass
+            low = 0.1 if t >= t_liftoff else 0.8
+            step(reactions, pattern, t, {swing: est(0, False, low), other: est(0, False, 0.8)})
+        levels[feet] = reactions.sigma
+    assert levels["stance"] == 1.0
+    assert levels["both"] < 1.0
+
+
 def test_a_slipping_stance_foot_gets_an_immediate_reaction() -> None:
     reactions, pattern = make()
     for k in range(1200):
