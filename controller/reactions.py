@@ -122,6 +122,7 @@ class SlipReactions:
         self._stance_before: tuple[str, ...] = FOOT_NAMES
         self._new_foot: str | None = None  # landed in this double support, floor not asked
         self._slipped_probe: tuple[str, float] | None = None  # (foot, its mu_c at the slip)
+        self._new_floor_foot: str | None = None  # whose probe slip last found a new floor
         self.governor: SlipGovernor | None = None
         self.check: PlanCheck | None = None
         self.probe: FrictionProbe | None = None
@@ -190,7 +191,13 @@ class SlipReactions:
             if slipped and cfg.probe.on_slip == "slowest_on_a_new_floor":
                 foot = slipped[0].foot
                 self._slipped_probe = (foot, estimates[foot].mu_c)
-            new_floor = self._slipped_on_a_new_floor(stance, estimates)
+            verdict = self._probe_slip_verdict(stance, estimates)
+            new_floor = verdict == "new_floor"
+            if verdict == "measured":
+                # The first foot fully on the floor that made the walk take its slowest gait
+                # has measured it: the plan check sets the pace from here (below).
+                self.governor.lift(t)
+                self._check(t, estimates, stance)
         states = {foot: self._governor_state(estimates[foot]) for foot in stance}
         self.governor.update(t, states)
         if (probe_slipped and cfg.probe.on_slip == "slowest") or new_floor:
@@ -247,21 +254,35 @@ class SlipReactions:
         feet = FOOT_NAMES if self.config.check_feet == "both" else stance
         return min(estimates[f].mu_c for f in feet)
 
-    def _slipped_on_a_new_floor(
+    def _probe_slip_verdict(
         self, stance: tuple[str, ...], estimates: Mapping[str, FootEstimate]
-    ) -> bool:
-        """With ``probe.on_slip = "slowest_on_a_new_floor"``, once the estimate of the foot
-        whose probe slipped has taken the slip in (Step 5 runs when the slip ends), or the
-        double support ends first: True if it is below ``new_floor_share`` times the other
-        foot's estimate (the floor changed under this step)."""
+    ) -> str | None:
+        """With ``probe.on_slip = "slowest_on_a_new_floor"``: what a probe's slip says, once
+        the slipped foot's estimate has taken it in (Step 5 runs when the slip ends) or the
+        double support has ended (None before, or without a slip):
+
+        - ``"measured"``: the other foot's probe slip was the last ``"new_floor"``: this
+          foot, a step further on, measures that floor (the first foothold on a floor may
+          straddle its edge and read a mixture);
+        - ``"new_floor"``: the estimate is below ``new_floor_share`` times the other foot's
+          (the floor changed under this step, by how much the slip cannot tell);
+        - ``"same_floor"``: otherwise (the slip measures the floor the other foot stands on).
+        """
         if self._slipped_probe is None:
-            return False
+            return None
         foot, mu_at_slip = self._slipped_probe
         if foot in stance and len(stance) == 2 and estimates[foot].mu_c == mu_at_slip:
-            return False  # the slip goes on
+            return None  # the slip goes on
         self._slipped_probe = None
         other = "right" if foot == "left" else "left"
-        return estimates[foot].mu_c < self.config.probe.new_floor_share * estimates[other].mu_c
+        if self._new_floor_foot == other:
+            self._new_floor_foot = None
+            return "measured"
+        if estimates[foot].mu_c < self.config.probe.new_floor_share * estimates[other].mu_c:
+            self._new_floor_foot = foot
+            return "new_floor"
+        self._new_floor_foot = None
+        return "same_floor"
 
     def _cap_the_new_foot(self, stance: tuple[str, ...]) -> None:
         """With ``tightening.new_foot = "no_better_than_the_other"``: from the touch-down of

@@ -414,7 +414,9 @@ class ProbeConfig:
         '"slowest_on_a_new_floor" (sigma_min only if the foot slipped below new_floor_share '
         "times the other foot's estimate, the floor changed under this step; otherwise the "
         "plan check against the new estimate: a foot that slips on the floor the other foot "
-        "has measured tells how much it holds)",
+        "has measured tells how much it holds; and the next probe slip of the other foot, a "
+        "step further on, measures the new floor: the slowest gait is lifted and the plan "
+        "check sets the pace)",
     )
     new_floor_share: float = setting(
         0.5,

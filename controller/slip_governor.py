@@ -430,6 +430,17 @@ class SlipGovernor:
         self._level = self._config.sigma_min
         return self._refresh(t, "slowest")
 
+    def lift(self, t: float) -> bool:
+        """Raise the level set by the flags to 1 now, leaving the pace to the ceiling (the
+        plan check's): for evidence that the reason for a slow-down has been measured.
+
+        Returns:
+            True if the effective level changed (the plan was edited).
+        """
+        self._level = 1.0
+        self._t_last_release = t
+        return self._refresh(t, "release")
+
     def set_ceiling(self, t: float, ceiling: float) -> bool:
         """Set the level allowed by the plan check (clipped to [sigma_min, 1]).
 

@@ -259,6 +259,46 @@ def test_a_probe_slip_on_the_other_foots_floor_leaves_the_speed_to_the_plan_chec
     assert before == during and after > 0.3
 
 
+def test_the_next_foot_measures_the_new_floor_and_the_plan_check_sets_the_pace() -> None:
+    """ "slowest_on_a_new_floor": the first foothold's probe slips and its estimate ends at
+    0.15 against the other foot's 0.8 (a new floor: sigma_min); the next foothold's probe
+    slips and its estimate ends at 0.1, a step further on: that measures the new floor, the
+    slowest gait is lifted and the level is the plan check's ceiling for 0.1."""
+    reactions, pattern = make(
+        probe=ProbeConfig(enabled=True, on_slip="slowest_on_a_new_floor"),
+        governor=GovernorConfig(attack_on="probe_slips", sigma_min=0.3),
+    )
+    mu = {"left": 0.8, "right": 0.8}
+    after_slip = [0.15, 0.1]  # each foothold's estimate once its probe slip has ended
+    landings: list[tuple[str, float]] = []
+    before = tuple(pattern.update(0.0).stance_sides)
+    levels = []
+    t = 0.0
+    while t < 12.0 and not (len(landings) == 2 and t > landings[1][1] + 0.1):
+        t += DT
+        estimates = {f: est(0, False, mu[f], 0.0) for f in ("left", "right")}
+        for foot, t_land in landings[:2]:
+            if t_land + 0.045 - 1e-9 <= t < t_land + 0.050 - 1e-9:
+                estimates[foot] = est(2, True, mu[foot], 0.0)
+            elif abs(t - (t_land + 0.050)) < 0.5 * DT:
+                mu[foot] = after_slip[landings.index((foot, t_land))]
+                estimates[foot] = est(0, False, mu[foot], 0.0)
+        _, sample = step(reactions, pattern, t, estimates, LOADS)
+        now = tuple(sample.stance_sides)
+        landed = [f for f in now if f not in before]
+        if len(now) == 2 and len(landed) == 1:
+            if landings:
+                levels.append(reactions.sigma)  # the level as the second foot lands
+            landings.append((landed[0], t))
+        before = now
+    assert len(landings) >= 2
+    assert levels[0] == pytest.approx(0.3)  # the first probe's new floor
+    assert reactions.governor is not None
+    assert reactions.sigma > 0.3
+    assert reactions.sigma == pytest.approx(reactions.governor.ceiling)
+    assert reactions.governor.level == 1.0
+
+
 def _probe_ratio_at_a_touchdown(slow_down: bool) -> tuple[float, float]:
     """With ``ratio_source = "plan"``: the ratio the probe of a touch-down is set to, and the
     peak |c''| / g of the single support after it, from the pattern itself stepped forward
