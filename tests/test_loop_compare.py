@@ -41,6 +41,7 @@ def test_runs_alternate_and_the_medians_compare(tmp_path: Path, monkeypatch) -> 
         return _figures(next(scales[str(tree)]))
 
     monkeypatch.setattr(lc, "_run_loop_suite", fake)
+    monkeypatch.setattr(lc, "_check_imports_from", lambda tree: None)
     result = lc.compare_loops(old, new, 3, tmp_path / "out")
     assert order == ["old", "new"] * 3
     ratio = result["figures"]["whole step / stepSimulation (totals)"]
@@ -56,3 +57,13 @@ def test_bad_arguments_name_the_problem(tmp_path: Path) -> None:
         lc.compare_loops(tmp_path, tmp_path, 0, tmp_path)
     with pytest.raises(ValueError, match="no slipwalk package"):
         lc.compare_loops(tmp_path, tmp_path, 1, tmp_path)
+
+
+def test_a_python_of_a_tree_imports_that_tree(tmp_path: Path) -> None:
+    """From any working folder (this repository's root included), the tree given wins."""
+    tree = Path(lc.__file__).resolve().parent.parent.parent
+    lc._check_imports_from(tree)
+    fake = tmp_path / "fake"
+    (fake / "slipwalk").mkdir(parents=True)
+    (fake / "slipwalk" / "__init__.py").write_text("")
+    lc._check_imports_from(fake)

@@ -46,13 +46,34 @@ FIGURES: tuple[tuple[str, Callable[[dict[str, Any]], float]], ...] = (
 )
 
 
+def _python_of(tree: Path) -> tuple[list[str], dict[str, str]]:
+    """The command prefix and environment of a Python that imports ``slipwalk`` from
+    ``tree``: its ``PYTHONPATH`` first, and ``-P`` so that the working folder (which may hold
+    another tree) is not put before it."""
+    return [sys.executable, "-P"], dict(os.environ, PYTHONPATH=str(tree))
+
+
+def _check_imports_from(tree: Path) -> None:
+    """Raise ValueError unless a Python of :func:`_python_of` imports ``tree``'s package."""
+    python, env = _python_of(tree)
+    found = subprocess.run(
+        [*python, "-c", "import slipwalk; print(slipwalk.__file__)"],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    if Path(found).resolve().parent.parent != tree.resolve():
+        raise ValueError(f"a Python with PYTHONPATH={tree} imports slipwalk from {found}")
+
+
 def _run_loop_suite(tree: Path, out: Path) -> dict[str, Any]:
     """One ``slipwalk bench --only loop`` of ``tree`` in a fresh process; its loop figures."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
+    python, env = _python_of(tree)
     command = "import sys; from slipwalk.cli import main; sys.exit(main())"
-    bench = ["bench", "--only", "loop", "--out", str(out), "--overwrite", "--quiet"]
+    bench = ["bench", "--only", "loop", "--out", str(out.resolve()), "--overwrite", "--quiet"]
     subprocess.run(
-        [sys.executable, "-c", command, *bench],
+        [*python, "-c", command, *bench],
         env=env,
         check=True,
         stdout=subprocess.DEVNULL,
@@ -75,13 +96,16 @@ def compare_loops(old_tree: Path, new_tree: Path, rounds: int, out: Path) -> dic
     the old and new medians over the rounds and new / old, with every run's figures.
 
     Raises:
-        ValueError: ``rounds`` < 1, or a tree without a ``slipwalk`` package.
+        ValueError: ``rounds`` < 1, a tree without a ``slipwalk`` package, or one whose
+            package a Python with it first on its path does not import.
     """
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
     for tree in (old_tree, new_tree):
         if not (tree / "slipwalk" / "__init__.py").is_file():
             raise ValueError(f"{tree} holds no slipwalk package (give a source tree's root)")
+    for tree in (old_tree, new_tree):
+        _check_imports_from(tree)
     runs: dict[str, list[dict[str, Any]]] = {"old": [], "new": []}
     for k in range(rounds):
         for name, tree in (("old", old_tree), ("new", new_tree)):
