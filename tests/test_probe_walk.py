@@ -62,17 +62,24 @@ def test_the_first_foot_on_a_slippery_patch_slips_under_its_probe(tmp_path: Path
     )
     loop = ClosedLoop(settings, urdf_dir=tmp_path)
     try:
-        slid = _tick(loop, 3.9)  # the first foothold on the patch is taken at about 3.65 s
+        slid = _tick(loop, 3.5)  # the first foothold on the patch is taken at about 3.65 s
         reactions = loop.stack.walker.reactions
         assert reactions is not None and reactions.probe is not None
+        # The Coulomb estimate of each foot, tick by tick, from 3.5 to 3.9 s.
+        estimates = []
+        for _ in range(40):
+            slid += _tick(loop, 0.01)
+            estimates.append([min(a.f_c for a in p.axes) for p in loop.stack.predictors])
         records = reactions.probe.records
         on_good_floor = [r for r in records if r.t_start < 3.5]
         on_patch = [r for r in records if r.t_start >= 3.5]
         assert on_good_floor and all(r.outcome == "held" for r in on_good_floor)
         assert on_patch and on_patch[0].outcome == "slipped", records
         ratio = settings.reactions.probe.ratio
-        predictor = loop.stack.predictors[0 if on_patch[0].foot == "left" else 1]
-        mu_c = min(axis.f_c for axis in predictor.axes)
+        # Step 5 once the slip has ended (its lowest value: afterwards the sole, across the
+        # patch's edge, holds larger ratios on its heel and Eq. 56 raises the estimate).
+        foot = 0 if on_patch[0].foot == "left" else 1
+        mu_c = min(e[foot] for e in estimates)
         assert mu_patch - 0.01 <= mu_c < ratio, mu_c
         assert slid < 0.01
         assert reactions.sigma < 1.0  # slowed at once, before the foot is alone
