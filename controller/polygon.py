@@ -71,8 +71,9 @@ def signed_distance_inside_polygon(point: FloatArray, polygon: FloatArray) -> fl
 def signed_distance_inside_polygon_xy(x: float, y: float, polygon: Sequence[PointXY]) -> float:
     """:func:`signed_distance_inside_polygon` of the point ``(x, y)`` (m) and a polygon given
     as ``(x, y)`` pairs (a :func:`convex_hull_xy`), with the same result to the bit."""
-    rows: list[list[float]] = [[], [], []]  # cross products, edge x, edge y
-    cross, edge_x, edge_y = rows
+    cross: list[float] = []
+    edge_x: list[float] = []
+    edge_y: list[float] = []
     x0, y0 = polygon[-1]
     for x1, y1 in polygon:  # the edge from vertex i-1 to vertex i
         dx, dy = x1 - x0, y1 - y0
@@ -80,5 +81,4 @@ def signed_distance_inside_polygon_xy(x: float, y: float, polygon: Sequence[Poin
         edge_x.append(dx)
         edge_y.append(dy)
         x0, y0 = x1, y1
-    a = np.array(rows)
-    return float((a[0] / np.hypot(a[1], a[2])).min())
+    return float(np.divide(cross, np.hypot(edge_x, edge_y)).min())

@@ -326,13 +326,13 @@ def _cone_rows(mu: float, facets: int) -> FloatArray:
 def _support_distance(model: RobotModel, stance: tuple[str, ...], zmp: FloatArray) -> float:
     """Signed distance (m) of ``zmp`` inside the support polygon of the ``stance`` feet, where
     the model puts their soles (not where the plan wanted them)."""
-    corners: list[list[float]] = []  # (x, y) of each stance sole's corners, world
+    corners: list[tuple[float, float]] = []  # (x, y) of each stance sole's corners, world
+    corners_xy = model.corners_in_foot[:, :2]
     for f in stance:
         terms = model.frames[f]
-        xy = terms.position_in_world[:2] + model.corners_in_foot[:, :2] @ (
-            terms.rotation_to_world[:2, :2].T
-        )
-        corners += xy.tolist()
+        x, y, _ = terms.position_in_world.tolist()
+        offsets = corners_xy @ terms.rotation_to_world[:2, :2].T
+        corners += [(x + ox, y + oy) for ox, oy in offsets.tolist()]
     return signed_distance_inside_polygon_xy(float(zmp[0]), float(zmp[1]), convex_hull_xy(corners))
 
 
