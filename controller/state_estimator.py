@@ -209,7 +209,7 @@ class BaseStateEstimator:
             loads: Normal load of each foot's ankle sensor (N), for the weights.
             slipping: Stance feet that must not anchor the odometry (they are sliding).
         """
-        load = np.asarray(loads, dtype=np.float64)
+        load = np.asarray(loads, dtype=np.float64).tolist()
         gyro = self._gyro(gyro_in_imu)
         accel = self._accel(accel_in_imu)
         self.attitude.update(gyro, accel)
@@ -221,15 +221,14 @@ class BaseStateEstimator:
         rot_imu = rot_yaw @ self.attitude.rotation_matrix
         rot = rot_imu @ self._rot_imu_in_base.T
         self.rotation = rot
-        omega_world = rot_imu @ (gyro - self.attitude.gyro_bias)
+        omega_world = rot_imu @ (gyro - self.attitude.ekf.gyro_bias_view)
         self.angular_velocity = omega_world
         omega_base = rot.T @ omega_world
 
         # Kinematics relative to the base (base at the origin, identity orientation).
         q, v = self._q, self._v
         q[self.model.joint_q_select] = joint_positions
-        v[:] = 0.0
-        v[3:6] = omega_base
+        v[3:6] = omega_base  # (v[:3], the base's linear velocity, stays 0)
         v[self.model.joint_v_select] = joint_velocities
         pm, data = self._pm, self._data
         pin.forwardKinematics(pm, data, q, v)
@@ -255,7 +254,7 @@ class BaseStateEstimator:
                 anchor = self.position + p_rel
                 anchor[2] = 0.0
                 self._anchors[foot] = anchor
-            weights.append(max(float(load[i]), 1.0))
+            weights.append(max(load[i], 1.0))
             positions.append(self._anchors[foot] - p_rel)
             velocities.append(-v_rel)
             if self._heading_gain:

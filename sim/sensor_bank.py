@@ -274,9 +274,8 @@ class SensorBank:
             hit = rng.random(self._size) < self._spike_p
             sign = rng.random(self._size) < 0.5
             y += np.where(sign, -self._spike_mag, self._spike_mag) * hit
-        if self._saturates:
-            np.minimum(y, self._sat, out=y)
-            np.maximum(y, self._neg_sat, out=y)
+        if self._saturates:  # (-sat <= sat: the same as a minimum then a maximum)
+            np.clip(y, self._neg_sat, self._sat, out=y)
         for k, t0, t1 in self._stuck:
             if not due[k]:
                 continue

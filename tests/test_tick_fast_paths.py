@@ -287,3 +287,18 @@ def test_qp_targets_on_floats_give_the_array_forms_floats() -> None:
         damping = float(rng.uniform(0.0, 50.0))
         reference = -damping * terms.velocity - terms.drift
         assert np.array(_damped_rest(terms, damping)).tobytes() == reference.tobytes()
+
+
+def test_saturation_by_clip_is_a_minimum_then_a_maximum() -> None:
+    """The sensor bank's one ``np.clip`` against ``np.minimum`` then ``np.maximum`` with its
+    limits (``+-sat``, infinite where a channel does not saturate), bit for bit, NaN,
+    infinities and signed zeros included."""
+    rng = np.random.default_rng(6)
+    for _ in range(200):
+        sat = np.where(rng.random(40) < 0.3, np.inf, rng.uniform(0.1, 5.0, 40))
+        y = rng.normal(0.0, 4.0, 40)
+        y[rng.random(40) < 0.1] = rng.choice([np.nan, np.inf, -np.inf, -0.0, 0.0])
+        reference = np.maximum(np.minimum(y, sat), -sat)
+        clipped = y.copy()
+        np.clip(clipped, -sat, sat, out=clipped)
+        assert clipped.tobytes() == reference.tobytes()
