@@ -22,6 +22,7 @@ __all__ = [
     "dcm_com_acceleration_reference",
     "feet_mean_yaw",
     "posture_acceleration",
+    "posture_acceleration_reference",
     "swing_acceleration",
     "swing_acceleration_reference",
     "trunk_acceleration",
@@ -194,4 +195,22 @@ def posture_acceleration(
     q_reference: npt.ArrayLike, q: npt.ArrayLike, v: npt.ArrayLike, gains: TaskGains
 ) -> FloatArray:
     """Joint accelerations towards a posture, at rest (rad/s^2)."""
+    kp, kd = gains.kp, gains.kd
+    return np.array(
+        [
+            kp * (r - x) - kd * w
+            for r, x, w in zip(
+                np.asarray(q_reference, dtype=np.float64).tolist(),
+                np.asarray(q, dtype=np.float64).tolist(),
+                np.asarray(v, dtype=np.float64).tolist(),
+                strict=True,
+            )
+        ]
+    )
+
+
+def posture_acceleration_reference(
+    q_reference: npt.ArrayLike, q: npt.ArrayLike, v: npt.ArrayLike, gains: TaskGains
+) -> FloatArray:
+    """:func:`posture_acceleration` on arrays (the reference its tests compare it with)."""
     return gains.kp * (np.asarray(q_reference) - np.asarray(q)) - gains.kd * np.asarray(v)

@@ -29,6 +29,8 @@ from slipwalk.controller.state_estimator import HoldLastValid
 from slipwalk.controller.task_laws import (
     dcm_com_acceleration,
     dcm_com_acceleration_reference,
+    posture_acceleration,
+    posture_acceleration_reference,
     swing_acceleration,
     swing_acceleration_reference,
     trunk_acceleration,
@@ -231,8 +233,8 @@ def test_a_row_given_whole_logs_what_its_columns_would(tmp_path: Path) -> None:
 
 
 def test_task_laws_give_the_array_forms_floats() -> None:
-    """The DCM feedback, the trunk law and the swing law on Python floats against their array
-    forms, bit for bit, on random states, references and gains."""
+    """The DCM feedback, the trunk, swing and posture laws on Python floats against their
+    array forms, bit for bit, on random states, references and gains."""
     rng = np.random.default_rng(9)
 
     def vec(n: int) -> FloatArray:
@@ -273,6 +275,11 @@ def test_task_laws_give_the_array_forms_floats() -> None:
         dcm_com_acceleration_reference(*args, zmp_slow, acc_slow)  # type: ignore[arg-type]
         assert zmp_fast.tobytes() == zmp_slow.tobytes()
         assert acc_fast.tobytes() == acc_slow.tobytes()
+        posture = vec(12), vec(12), vec(12)
+        assert (
+            posture_acceleration(*posture, gains).tobytes()
+            == posture_acceleration_reference(*posture, gains).tobytes()
+        )
 
 
 def test_qp_targets_on_floats_give_the_array_forms_floats() -> None:
