@@ -401,7 +401,8 @@ def _mpc_entry(
     return entry
 
 
-def _format(results: dict[str, Any]) -> str:
+def format_mpc(results: dict[str, Any]) -> str:
+    """The report lines of :func:`bench_mpc`'s results (``slipwalk bench --only mpc``)."""
     s = results["setup"]
     lines = [
         f"friction limit {s['mu_before']:g} -> {s['mu_after']:g}, window {s['window']:g} s, "
@@ -457,7 +458,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mpc.json").write_text(json.dumps(results, indent=2) + "\n")
-    print(_format(results))  # noqa: T201 - the command's report
+    print(format_mpc(results))  # noqa: T201 - the command's report
     print(f"wrote {out / 'mpc.json'}")  # noqa: T201
     return 0
 

@@ -23,6 +23,8 @@ moves them by tens of per cent: read them with the load average that
   to ``stepSimulation`` measured in the same run (:mod:`slipwalk.bench.loop`).
 * ``contact_force``: the paper's contact forces from the dynamic model against the
   simulator's (:mod:`slipwalk.bench.contact_force`).
+* ``mpc``: the CoM MPC against the preview controller's unchanged plan when the friction
+  limit drops, on the scenario's gait (:mod:`slipwalk.bench.mpc`).
 
 A suite, a snapshot or a backend that fails is reported as ``{"error": "..."}`` in its place;
 :func:`run_bench` never raises for a failing part.
@@ -88,7 +90,7 @@ FloatArray = npt.NDArray[np.float64]
 BUDGET_US = 1000.0
 #: Our QP should be no slower than this many times placo's DynamicsSolver.
 PLACO_RATIO_TARGET = 1.5
-SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop", "mpc")
 WALK_SECONDS = 4.0  # s of the default walk (3 steps of the straight gait)
 QUICK_WALK_SECONDS = 2.0  # s: the first step and the double support after it
 QUICK_WPG_STEPS = 4  # steps of the placo WalkPatternGenerator comparison in --quick
@@ -817,6 +819,13 @@ def run_bench(
                 )
             except Exception as exc:
                 results["contact_force"] = _error(exc)
+    if "mpc" in suites:
+        from slipwalk.bench.mpc import bench_mpc
+
+        try:
+            results["mpc"] = bench_mpc(settings.gait)
+        except Exception as exc:
+            results["mpc"] = _error(exc)
     walk_suites = [s for s in ("controller", "qp", "placo") if s in suites]
     if not walk_suites:
         return results

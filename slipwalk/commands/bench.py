@@ -23,7 +23,7 @@ __all__ = ["add_parser", "format_report", "run"]
 
 # The same names as slipwalk.bench.suites.SUITES (not imported here: that module loads the
 # simulator and the solvers, which the parser must not).
-SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop")
+SUITES = ("estimator", "controller", "qp", "placo", "contact_force", "loop", "mpc")
 SNAPSHOTS = (("single_support", "SS"), ("double_support", "DS"))
 
 
@@ -37,8 +37,9 @@ def add_parser(sub: argparse._SubParsersAction, common: argparse.ArgumentParser)
             "real-time factor), our whole-body QP through every installed qpsolvers backend, "
             "compare with placo's DynamicsSolver and WalkPatternGenerator, and check the "
             "paper's contact forces from the dynamic model (section 4.3) against the "
-            "simulator's, and time every stage of a logged walk against the physics step "
-            f"(loop). Without --config, walks {DEFAULT_SCENARIO}. About a minute on 2 cores; "
+            "simulator's, time every stage of a logged walk against the physics step "
+            "(loop), and re-plan the CoM with the MPC when the friction limit drops (mpc). "
+            f"Without --config, walks {DEFAULT_SCENARIO}. About a minute on 2 cores; "
             "--quick about 20 s."
         ),
     )
@@ -277,6 +278,12 @@ def _contact_force(c: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _mpc(c: dict[str, Any]) -> list[str]:
+    from slipwalk.bench.mpc import format_mpc  # (ProxQP and the preview: loaded only here)
+
+    return ["mpc:"] + ["  " + line for line in format_mpc(c).splitlines()]
+
+
 def format_report(results: dict[str, Any]) -> str:
     """The table that ``slipwalk bench`` prints for ``results`` (see :func:`run_bench`)."""
     m = results.get("machine", {})
@@ -293,6 +300,7 @@ def format_report(results: dict[str, Any]) -> str:
         ("placo", _placo),
         ("contact_force", _contact_force),
         ("loop", _loop),
+        ("mpc", _mpc),
     ):
         if suite not in results:
             continue
