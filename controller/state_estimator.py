@@ -270,7 +270,14 @@ class BaseStateEstimator:
                 self._initialized = True
             else:
                 self.position = w @ np.asarray(positions)
-            self.velocity += self._alpha * (w @ np.asarray(velocities) - self.velocity)
+            # v += alpha (v_feet - v), element by element on Python floats
+            alpha = self._alpha
+            self.velocity[:] = [
+                v0 + alpha * (v1 - v0)
+                for v0, v1 in zip(
+                    self.velocity.tolist(), (w @ np.asarray(velocities)).tolist(), strict=True
+                )
+            ]
         else:
             self.position = self.position + self.velocity * self._dt
         quat = pin.Quaternion(rot)

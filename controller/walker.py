@@ -256,7 +256,8 @@ class Walker:
         sample = self.pattern.update(reading.time)
         t2 = time.perf_counter()
         loads = reading.ankle_wrench_in_foot[:, 2]
-        if not np.isfinite(loads).all():  # (nan_to_num on every tick would cost more)
+        # (nan_to_num on every tick would cost more; the test runs on Python floats)
+        if not all(map(math.isfinite, loads.tolist())):
             loads = np.nan_to_num(loads, nan=0.0)
         self._stance = stance = self._contacts(sample, loads)
         self._measured_zmp(reading)

@@ -205,6 +205,7 @@ class World:
         self._joint_query = self._act + extra
         self._ankle_pos = [self._joint_query.index(j) for j in ankle]
         self._torque_limits = np.asarray(d.torque_limits, dtype=float)
+        self._torque_limit_list: list[float] = self._torque_limits.tolist()
         # Masses, for the centre of mass.
         masses = {-1: pb.getDynamicsInfo(body, -1, physicsClientId=cid)[0]}
         for i in range(n):
@@ -407,9 +408,11 @@ class World:
         # (a non-finite one may also be an overflow, hence the exact check).
         if not math.isfinite(sum(forces)) and not np.isfinite(tau).all():
             raise TorqueInputError(self._n, tau.shape, "a torque is NaN or infinite")
-        lim = self._torque_limits
-        clipped = np.abs(tau) > lim
-        if any(clipped.tolist()):
+        # Which torques exceed their limits, on Python floats (|tau| > limit, as NumPy's).
+        over = [abs(f) > limit for f, limit in zip(forces, self._torque_limit_list, strict=True)]
+        clipped = np.array(over, dtype=bool)
+        if any(over):
+            lim = self._torque_limits
             tau = np.clip(tau, -lim, lim)
             forces = tau.tolist()
         cid, body = self.client, self.body

@@ -8,6 +8,7 @@ edge-case inputs.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -309,3 +310,26 @@ def test_saturation_by_clip_is_a_minimum_then_a_maximum() -> None:
         clipped = y.copy()
         np.clip(clipped, -sat, sat, out=clipped)
         assert clipped.tobytes() == reference.tobytes()
+
+
+def test_element_wise_forms_on_floats_give_numpys() -> None:
+    """The world's torque-limit flags, the walker's finite-load test and the odometry's
+    velocity filter, written on Python floats, against their NumPy forms, bit for bit."""
+    rng = np.random.default_rng(13)
+    for _ in range(300):
+        tau = rng.normal(0.0, 100.0, 12)
+        tau[rng.random(12) < 0.1] = rng.choice([np.inf, -np.inf, -0.0, 0.0, 150.0])
+        limits = rng.uniform(50.0, 200.0, 12)
+        limits[rng.random(12) < 0.2] = 150.0
+        over = [abs(f) > lim for f, lim in zip(tau.tolist(), limits.tolist(), strict=True)]
+        assert np.array(over, dtype=bool).tobytes() == (np.abs(tau) > limits).tobytes()
+        loads = rng.normal(300.0, 200.0, 2)
+        loads[rng.random(2) < 0.3] = rng.choice([np.nan, np.inf, -np.inf])
+        assert all(map(math.isfinite, loads.tolist())) == bool(np.isfinite(loads).all())
+        velocity, target = rng.normal(0.0, 1.0, 3), rng.normal(0.0, 1.0, 3)
+        alpha = float(rng.uniform(0.0, 1.0))
+        reference = velocity.copy()
+        reference += alpha * (target - reference)
+        pairs = zip(velocity.tolist(), target.tolist(), strict=True)
+        fast = [v0 + alpha * (v1 - v0) for v0, v1 in pairs]
+        assert np.array(fast).tobytes() == reference.tobytes()
