@@ -27,7 +27,9 @@ and :math:`\mathrm{Cov}(v_k) = \sigma^2 I`, :math:`\sigma^2 = (N_a^2 + N_{lin}^2
 (\kappa\,||f| - g|)^2`: the accelerometer noise, the body's linear acceleration (a
 disturbance the filter cannot separate from gravity, modeled as white), and an inflation
 that grows when the reading's norm departs from g (dynamic motion). Beyond ``accel_gate``
-the correction is skipped. Only the part of the linear acceleration that changes the norm
+the correction is skipped. The estimate starts from the first finite sample whose norm is
+within ``initial_accel_tolerance`` of g (the robot at rest: a transient would set a wrong
+tilt that stage 1 then takes seconds to correct). Only the part of the linear acceleration that changes the norm
 is detected: a lateral acceleration at constant norm still tilts the estimate, low-pass
 filtered with the stage's time constant
 :math:`\tau_1 \approx \sqrt{N_a^2 + N_{lin}^2} / (g \sqrt{N_\omega^2 + N_t^2})` (about 1 s
@@ -327,6 +329,9 @@ class GravityKalmanFilter:
             :math:`\kappa\,||f| - g|`.
         accel_gate: :math:`||f| - g|` (m/s^2) above which the correction is skipped.
         initial_std: Initial std of each component of :math:`g^I` (m/s^2).
+        initial_accel_tolerance: :math:`||f| - g|` (m/s^2) above which a sample does not
+            initialize the estimate: the first reading is taken at rest, and a robot that
+            starts while its first samples are lost must not take its tilt from a transient.
 
     Attributes:
         accel_used: Whether the last sample corrected the estimate (inside the gate).
@@ -346,6 +351,7 @@ class GravityKalmanFilter:
         "_gate",
         "_gravity",
         "_gs",
+        "_init_tolerance",
         "_initial_var",
         "_kappa2",
         "_ps",
@@ -369,8 +375,14 @@ class GravityKalmanFilter:
         accel_inflation_gain: float = 3.0,
         accel_gate: float = 4.0,
         initial_std: float = 0.5,
+        initial_accel_tolerance: float = 0.5,
     ) -> None:
-        for name, value in (("dt", dt), ("gravity", gravity), ("accel_gate", accel_gate)):
+        for name, value in (
+            ("dt", dt),
+            ("gravity", gravity),
+            ("accel_gate", accel_gate),
+            ("initial_accel_tolerance", initial_accel_tolerance),
+        ):
             if not (_isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
         for name, value in (
@@ -392,6 +404,7 @@ class GravityKalmanFilter:
         self._kappa2 = accel_inflation_gain**2
         self._gate = float(accel_gate)
         self._initial_var = float(initial_std) ** 2
+        self._init_tolerance = float(initial_accel_tolerance)
         # The estimate is kept as Python floats (_gs, _ps) and published, after each update,
         # to one numpy buffer that holds both the estimate and its covariance.
         self._buf = np.zeros(12)
@@ -417,6 +430,7 @@ class GravityKalmanFilter:
             accel_inflation_gain=cfg.accel_inflation_gain,
             accel_gate=cfg.accel_gate,
             initial_std=cfg.gravity * cfg.initial_tilt_std,
+            initial_accel_tolerance=cfg.initial_accel_tolerance,
         )
 
     def reset(self) -> None:
@@ -450,13 +464,16 @@ class GravityKalmanFilter:
         return self._P
 
     def initialize(self, accel_in_imu: npt.ArrayLike) -> bool:
-        """Set :math:`\\hat g^I = -g f / |f|` from one reading; False if it has no direction."""
+        """Set :math:`\\hat g^I = -g f / |f|` from one reading at rest; False (nothing set) if
+        it is not finite or its norm is not within ``initial_accel_tolerance`` of g."""
         f = _vec3_or_none(accel_in_imu)
         if f is None:
             return False
         fx, fy, fz = f
         n = _sqrt(fx * fx + fy * fy + fz * fz)
         if not (_isfinite(n) and n > 1e-6 * self._gravity):
+            return False
+        if abs(n - self._gravity) > self._init_tolerance:
             return False
         s = -self._gravity / n
         v = self._initial_var
@@ -1114,7 +1131,10 @@ class AttitudeEstimator:
             return ekf._q_out
         if not stage1.initialized:
             if not stage1.initialize(f):
-                self.invalid_count += 1
+                # No direction (|f| = 0) is an invalid sample; a sample away from g is
+                # not (the robot is not at rest yet: wait for one that is).
+                if f[0] * f[0] + f[1] * f[1] + f[2] * f[2] <= (1e-6 * stage1._gravity) ** 2:
+                    self.invalid_count += 1
                 return ekf._q_out
             gx, gy, gz = stage1._gs
             # Roll and pitch from the up direction -g in the IMU frame, yaw = 0.

@@ -149,6 +149,12 @@ class AttitudeConfig:
         doc="stage 2: std added to the stage-1 covariance (its errors are correlated)",
         gt=0.0,
     )
+    initial_accel_tolerance: float = setting(
+        0.5,
+        unit="m/s^2",
+        doc="| |accel| - g | above which a sample does not initialize the attitude (at rest)",
+        gt=0.0,
+    )
     initial_tilt_std: float = setting(
         0.05, unit="rad", doc="initial roll/pitch std after the first sample", gt=0.0
     )

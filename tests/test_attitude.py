@@ -281,6 +281,24 @@ def test_gravity_filter_skips_accelerometer_far_from_g() -> None:
     assert f.accel_used
 
 
+def test_the_attitude_starts_from_a_sample_at_rest() -> None:
+    """A robot whose first accelerometer samples are lost starts while its trunk shakes: a
+    specific force of 7.9 m/s^2 pitched 23 deg (the settling transient of a walk) must not
+    set the tilt; the first sample within ``initial_accel_tolerance`` of g does, and the
+    ones before it are not counted invalid (they are finite)."""
+    est = AttitudeEstimator.from_config(AttitudeConfig())
+    est.update(np.zeros(3), np.array([np.nan, np.nan, np.nan]))
+    transient = np.array([3.13, -0.01, 7.24])  # |f| = 7.89 m/s^2
+    est.update(np.zeros(3), transient)
+    assert not est.gravity_filter.initialized and est.invalid_count == 1
+    pitch = math.radians(2.0)
+    at_rest = G * np.array([-math.sin(pitch), 0.0, math.cos(pitch)])  # IMU pitched by 2 deg
+    est.update(np.zeros(3), at_rest)
+    assert est.gravity_filter.initialized and est.invalid_count == 1
+    _, p, _ = roll_pitch_yaw_from_quaternion(est.quaternion)
+    assert p == pytest.approx(pitch, abs=1e-9)
+
+
 def test_quaternion_ekf_estimates_the_horizontal_bias() -> None:
     """Exact gravity measurements on a still, tilted IMU.
 
