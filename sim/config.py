@@ -534,6 +534,13 @@ class FaultConfig:
     stuck_duration: float = setting(
         0.0, unit="s", doc="how long it stays frozen; 0: never stuck", ge=0.0
     )
+    dead_sensors: tuple[int, ...] = setting(
+        (),
+        unit="-",
+        doc="sensors of the channel that read NaN for the whole run: 0 the left foot's, "
+        "1 the right's; 0 for the trunk IMU and the encoders (one sensor each)",
+        ge=0,
+    )
 
 
 @config_section
@@ -577,6 +584,18 @@ _CHANNEL_DIMS = {
     "joint_position": 1,
     "joint_velocity": 1,
     "sole_force": 3,
+}
+
+
+#: Sensors per channel: one per foot, or one (the trunk IMU; the encoders as one group).
+_CHANNEL_SENSORS = {
+    "ankle_ft": 2,
+    "foot_accelerometer": 2,
+    "imu_accelerometer": 1,
+    "imu_gyro": 1,
+    "joint_position": 1,
+    "joint_velocity": 1,
+    "sole_force": 2,
 }
 
 
@@ -665,6 +684,11 @@ class SensorsConfig:
                 if len(values) not in (1, dim):
                     allowed = "one number" if dim == 1 else f"one number, or {dim} (one per axis)"
                     raise FieldError(f"{name}.{key}", list(values), allowed)
+            sensors = _CHANNEL_SENSORS[name]
+            dead = ch.faults.dead_sensors
+            if any(k >= sensors for k in dead) or len(set(dead)) != len(dead):
+                allowed = "0 (left foot) and/or 1 (right foot), each once" if sensors == 2 else "0"
+                raise FieldError(f"{name}.faults.dead_sensors", list(dead), allowed)
             sat = ch.faults.saturation
             bias = ch.bias
             for k in range(dim):

@@ -11,7 +11,8 @@ the reset) its reading is
 3. clipped to ``+-saturation`` (axes with a saturation of 0 are not clipped);
 4. while ``stuck_start <= t < stuck_start + stuck_duration``: frozen on its last sample before
    it stuck (before dropouts), on every group;
-5. per group with probability ``dropout_probability``: lost, every axis of that row NaN.
+5. per group with probability ``dropout_probability``: lost, every axis of that row NaN;
+6. the groups in ``dead_sensors``: NaN at every sample (no random number drawn for it).
 
 Between samples the last reading is held. The random numbers come from the one
 ``numpy.random.Generator`` given to the bank, drawn in a fixed amount every tick (whether a
@@ -160,6 +161,13 @@ class SensorBank:
         self._drop_p = np.asarray(drop_p)
         self._has_dropout = bool(np.any(self._drop_p > 0.0))
         self._group_sizes = np.asarray(group_sizes)
+        dead = np.zeros(self._size, dtype=bool)
+        for ch, s in zip(channels, slices, strict=True):
+            for g in ch.config.faults.dead_sensors:
+                if g >= ch.groups:
+                    raise ValueError(f"{ch.name}: no sensor {g} (it has {ch.groups})")
+                dead[s.start + g * ch.dim : s.start + (g + 1) * ch.dim] = True
+        self._dead = dead if dead.any() else None
         stuck = []
         for k, ch in enumerate(channels):
             f = ch.config.faults
@@ -290,6 +298,8 @@ class SensorBank:
             lost = rng.random(self._drop_p.size) < self._drop_p
             if lost.any():
                 y[np.repeat(lost, self._group_sizes)] = np.nan
+        if self._dead is not None:
+            y[self._dead] = np.nan
         if not any_due:
             return self._views
         if out is not None:

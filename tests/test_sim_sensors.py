@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from slipwalk.core.errors import FieldError
 from slipwalk.sim import vec3
 from slipwalk.sim.config import ChannelConfig, FaultConfig, SensorsConfig
 from slipwalk.sim.sensor_bank import ChannelSpec, SensorBank
@@ -94,6 +95,26 @@ def test_stuck_value() -> None:
         assert np.array_equal(out[k], frozen)
     assert not np.array_equal(out[15], frozen)
     assert abs(out[20] - 20.0).max() < 6.0  # live again (noise std 1)
+
+
+def test_a_dead_sensor_reads_nan_and_leaves_the_rest_as_it_was() -> None:
+    """The right sensor (row 1) dead: NaN at every sample; the left one reads what it reads
+    without the fault, bit for bit (a dead sensor draws no random number)."""
+    live = ChannelConfig(noise_std=(1.0,), faults=FaultConfig(dropout_probability=0.1))
+    dead = ChannelConfig(
+        noise_std=(1.0,), faults=FaultConfig(dropout_probability=0.1, dead_sensors=(1,))
+    )
+    true = np.ones((2, 3))
+    a, b = _run(_bank(live, seed=3), true, 500), _run(_bank(dead, seed=3), true, 500)
+    assert np.isnan(b[:, 1]).all()
+    assert np.array_equal(a[:, 0], b[:, 0], equal_nan=True)
+
+
+def test_dead_sensors_name_existing_sensors() -> None:
+    with pytest.raises(FieldError, match="dead_sensors"):
+        SensorsConfig(ankle_ft=ChannelConfig(faults=FaultConfig(dead_sensors=(2,))))
+    with pytest.raises(FieldError, match="dead_sensors"):
+        SensorsConfig(imu_gyro=ChannelConfig(faults=FaultConfig(dead_sensors=(1,))))
 
 
 def test_same_seed_same_readings() -> None:
