@@ -38,7 +38,10 @@ from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions import FootEstimate, SlipReactions
 from slipwalk.controller.reactions_config import ReactionsConfig
 from slipwalk.controller.robot_model import RobotModel
-from slipwalk.controller.state_estimator import BaseStateEstimator, HoldLastValid
+from slipwalk.controller.sensor_checks_config import SensorChecksConfig
+from slipwalk.controller.sensor_guard import SensorGuard
+from slipwalk.controller.sole_wrench import ankle_wrench_from_soles, sole_lever_arms
+from slipwalk.controller.state_estimator import BaseStateEstimator
 from slipwalk.controller.walker import BaseState, Walker, WalkerOutput
 from slipwalk.core.feet import FOOT_NAMES, Side
 from slipwalk.estimation.attitude import AttitudeEstimator
@@ -53,6 +56,11 @@ __all__ = ["ControlInputs", "RobotReading", "RobotSpec", "RobotStack"]
 
 FloatArray = npt.NDArray[np.float64]
 _ZERO3 = np.zeros(3)
+
+
+def _gate(value: float) -> float:
+    """A ``[sensor_checks]`` gate as :class:`SensorGuard` takes it (0: none, infinite)."""
+    return value if value > 0.0 else math.inf
 
 
 class RobotReading(Protocol):
@@ -86,12 +94,16 @@ class RobotSpec:
         foot_masses: Mass below each ankle F/T sensor, (left, right) (kg): m_f of Eq. 4.
         ankle_in_foot: The ankle F/T sensor's point in each sole frame (m).
         standing_joint_positions: The posture reference (rad), the model's joint order.
+        sole_points_in_foot: The sole force sensors' points (x, y) in the sole frame (m), in
+            the order of the reading's ``sole_forces_in_foot``; empty: the stack does not
+            know them, and an ankle sensor that fails has no stand-in.
     """
 
     imu_link: str
     foot_masses: tuple[float, float]
     ankle_in_foot: tuple[tuple[float, float, float], tuple[float, float, float]]
     standing_joint_positions: tuple[float, ...]
+    sole_points_in_foot: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -143,12 +155,42 @@ class RobotStack:
         initial_base_xy: tuple[float, float] = (0.0, 0.0),
         initial_yaw: float = 0.0,
         base_override: BaseState | None = None,
+        sensor_checks: SensorChecksConfig | None = None,
     ) -> None:
         self.model = model
         n_joints = len(robot.standing_joint_positions)
-        self._jq = HoldLastValid(n_joints)
-        self._jv = HoldLastValid(n_joints)
-        self._wrench = HoldLastValid((2, 6))
+        checks = sensor_checks or SensorChecksConfig()
+        guard = {"dt": dt, "bridge_time": checks.bridge_time, "stuck_time": checks.stuck_time}
+        self._jq = SensorGuard(n_joints, _gate(checks.gate_joint_position), **guard)
+        self._jv = SensorGuard(
+            n_joints,
+            _gate(checks.gate_joint_velocity),
+            prediction_gate=_gate(checks.gate_joint_velocity_vs_encoders),
+            **guard,
+        )
+        force, moment = _gate(checks.gate_ankle_force), _gate(checks.gate_ankle_moment)
+        self._wrench = SensorGuard((2, 6), (force, force, force, moment, moment, moment), **guard)
+        self._foot_accel = SensorGuard((2, 3), _gate(checks.gate_foot_accelerometer), **guard)
+        n_points = np.shape(reading.sole_forces_in_foot)[1]
+        self._sole = SensorGuard((2, 3 * n_points), _gate(checks.gate_sole_force), **guard)
+        self._dt = dt
+        self._q_bridge: FloatArray | None = None
+        self._q_prev: list[float] | None = None
+        self._q_fresh = False
+        self._inv_dt = 1.0 / dt
+        #: Ticks at which the encoders were invalid and their velocities carried them.
+        self.joints_bridged_by_velocity = 0
+        #: Ticks at which a foot's ankle sensor was invalid and its sole sensors stood in.
+        self.ankle_from_soles = 0
+        points = robot.sole_points_in_foot
+        if points and len(points) != n_points:
+            raise ValueError(
+                f"robot.sole_points_in_foot has {len(points)} points, the reading {n_points}"
+            )
+        # Lever arms from the ankle point to each sole sensor, per foot (sole frame, m).
+        self._sole_arms = (
+            [sole_lever_arms(points, a) for a in robot.ankle_in_foot] if points else None
+        )
         self.reading = reading
         self.inputs = self._inputs(reading)
         x0, y0 = initial_base_xy
@@ -164,6 +206,7 @@ class RobotStack:
             dt=dt,
             heading_time_constant=controller.heading_time_constant,
             track_com=self.com_filter_on,
+            sensor_checks=checks,
         )
         self._gravity = gravity
         self._dt = dt
@@ -297,12 +340,58 @@ class RobotStack:
     # -- inside the tick -----------------------------------------------------------------
 
     def _inputs(self, reading: RobotReading) -> ControlInputs:
-        return ControlInputs(
-            reading.time,
-            self._jq(reading.joint_positions),
-            self._jv(reading.joint_velocities),
-            self._wrench(reading.ankle_wrench_in_foot),
-        )
+        """Every sensor channel through its guard; an invalid encoder group carried by the
+        velocities, an invalid ankle sensor replaced by its sole sensors' wrench (or NaN)."""
+        jq = self._jq(reading.joint_positions)
+        # The velocities are gated against the encoders' difference while the encoders are
+        # valid (a joint's velocity is that difference over the tick, give or take the noise).
+        # Only from two new encoder samples one tick apart: an encoder slower than the tick
+        # holds its sample, and a held or bridged value says nothing of the velocity.
+        q_now = jq.tolist()
+        q_prev, self._q_prev = self._q_prev, q_now
+        fresh = self._jq.all_valid and self._jq.flags == 0 and q_now != q_prev
+        predicted = None
+        if fresh and self._q_fresh and q_prev is not None:
+            rate = self._inv_dt
+            predicted = [(a - b) * rate for a, b in zip(q_now, q_prev, strict=True)]
+        self._q_fresh = fresh
+        jv = self._jv(reading.joint_velocities, predicted)
+        if not self._jq.all_valid:
+            jq = self._bridge_joints(jq, jv)
+        elif self._q_bridge is not None:
+            self._q_bridge = None
+        wrench = self._wrench(reading.ankle_wrench_in_foot)
+        self.foot_accel = self._foot_accel(reading.foot_specific_force_in_foot)
+        self.sole_forces = self._sole(np.reshape(reading.sole_forces_in_foot, (2, -1)))
+        if not self._wrench.all_valid:
+            wrench = self._ankle_stand_in(wrench)
+        return ControlInputs(reading.time, jq, jv, wrench)
+
+    def _bridge_joints(self, held: FloatArray, velocities: FloatArray) -> FloatArray:
+        """The encoders are stuck or lost beyond ``bridge_time``: their positions integrated
+        from the velocities, from the last value they gave (the joints' own odometry)."""
+        if self._q_bridge is None:
+            self._q_bridge = held.copy()
+        if self._jv.all_valid:
+            self._q_bridge += velocities * self._dt
+        self.joints_bridged_by_velocity += 1
+        return self._q_bridge
+
+    def _ankle_stand_in(self, held: FloatArray) -> FloatArray:
+        """The ankle wrenches with each invalid sensor's row replaced by what its foot's sole
+        sensors measure, taken to the ankle point (a massless foot: the floor's force on the
+        sole is the foot's force on the leg, its moment about the ankle the sum of the lever
+        arms' moments), or by NaN where those are invalid too (the foot is unknown)."""
+        out = held.copy()
+        for i in range(2):
+            if self._wrench.row_valid[i]:
+                continue
+            if self._sole_arms is not None and self._sole.row_valid[i]:
+                out[i] = ankle_wrench_from_soles(self.sole_forces[i], self._sole_arms[i])
+                self.ankle_from_soles += 1
+            else:
+                out[i] = np.nan
+        return out
 
     def _base(self, base_override: BaseState | None) -> BaseState:
         """The odometry, and the CoM filter when it runs, on this tick's sensors; sets and
@@ -373,12 +462,13 @@ class RobotStack:
         sensors report the floor's force on the sole; the paper's friction force
         F_f = F_t - m_f p'' (Eq. 5) is the opposite of their tangential sum.
         """
-        r = self.reading
-        ankle = r.ankle_wrench_in_foot if self._force_model is None else self._model_wrenches()
+        ankle = self.inputs.ankle_wrench_in_foot
+        if self._force_model is not None:
+            ankle = self._model_wrenches()
         self.predictor_wrenches = ankle
         # Python floats (the same arithmetic as on NumPy scalars, without their cost).
         wrenches = ankle.tolist()
-        accels = r.foot_specific_force_in_foot.tolist()
+        accels = self.foot_accel.tolist()
         for i, p in enumerate(self.predictors):
             w = wrenches[i]
             a = accels[i]
@@ -392,7 +482,7 @@ class RobotStack:
                         ox, oy = self._ankle_xy_in_sole[i]
                         rho = corner_torsion_radius(px + ox, py + oy, *self._sole_half_size)
             if self._sole_detector:
-                sole = r.sole_forces_in_foot[i]
+                sole = self.sole_forces[i].reshape(-1, 3)
                 p.update(
                     -w[0],
                     -w[1],
@@ -443,11 +533,10 @@ class RobotStack:
 
     def invalid_samples(self) -> dict[str, int]:
         """Per sensor channel, the ticks whose sample had a non-finite element (a dropout or a
-        spike to NaN): the encoders' and ankle wrenches' were held at their last finite
-        value for the controller, the IMU's for the odometry; ``left.predictor`` and
-        ``right.predictor`` count the samples each slip predictor skipped (a non-finite
-        input, or a normal force below ``estimator.min_normal_force``, which no loaded or
-        hanging foot gives)."""
+        spike to NaN), held at the last accepted value (:meth:`sensor_faults` has every
+        counter); ``left.predictor`` and ``right.predictor`` count the samples each slip
+        predictor skipped (a non-finite input, or a normal force below
+        ``estimator.min_normal_force``, which no loaded or hanging foot gives)."""
         counts = {
             "joint_positions": self._jq.invalid_count,
             "joint_velocities": self._jv.invalid_count,
@@ -457,3 +546,50 @@ class RobotStack:
         for foot, p in zip(FOOT_NAMES, self.predictors, strict=False):
             counts[f"{foot}.predictor"] = p.invalid_count
         return counts
+
+    #: The channels of :meth:`sensor_flags`, in order.
+    SENSOR_CHANNELS = (
+        "joint_position",
+        "joint_velocity",
+        "ankle_ft",
+        "foot_accelerometer",
+        "sole_force",
+        "imu_gyro",
+        "imu_accelerometer",
+    )
+
+    def sensor_flags(self) -> list[int]:
+        """This tick's faults per channel (:attr:`SENSOR_CHANNELS`), as the bits of
+        :attr:`SensorGuard.flags <slipwalk.controller.sensor_guard.SensorGuard.flags>`."""
+        est = self.estimator
+        return [
+            self._jq.flags,
+            self._jv.flags,
+            self._wrench.flags,
+            self._foot_accel.flags,
+            self._sole.flags,
+            est.gyro_guard.flags,
+            est.accel_guard.flags,
+        ]
+
+    def sensor_faults(self) -> dict[str, dict[str, int]]:
+        """Per sensor channel, the ticks counted by its
+        :class:`~slipwalk.controller.sensor_guard.SensorGuard` (``invalid``, ``gated``,
+        ``bridged``, ``stuck``), and under ``stand_ins`` the ticks at which another sensor
+        carried an invalid one (the encoders by their velocities, the gyro by the stance
+        kinematics, an ankle F/T sensor by its sole sensors)."""
+        est = self.estimator
+        return {
+            "joint_position": self._jq.counts,
+            "joint_velocity": self._jv.counts,
+            "ankle_ft": self._wrench.counts,
+            "foot_accelerometer": self._foot_accel.counts,
+            "sole_force": self._sole.counts,
+            "imu_gyro": est.gyro_guard.counts,
+            "imu_accelerometer": est.accel_guard.counts,
+            "stand_ins": {
+                "joint_position_from_velocity": self.joints_bridged_by_velocity,
+                "imu_gyro_from_kinematics": est.gyro_bridged_by_kinematics,
+                "ankle_ft_from_soles": self.ankle_from_soles,
+            },
+        }

@@ -54,35 +54,15 @@ import numpy.typing as npt
 import pinocchio as pin
 
 from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.sensor_checks_config import SensorChecksConfig
+from slipwalk.controller.sensor_guard import SensorGuard
 from slipwalk.controller.walker import BaseState
 from slipwalk.core.feet import FOOT_NAMES
 from slipwalk.estimation.attitude import AttitudeEstimator
 
-__all__ = ["BaseStateEstimator", "HoldLastValid"]
+__all__ = ["BaseStateEstimator"]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-class HoldLastValid:
-    """Replace non-finite elements of a signal by their last finite value (0 at first)."""
-
-    def __init__(self, shape: int | tuple[int, ...]) -> None:
-        self.value = np.zeros(shape)
-        self.invalid_count = 0
-
-    def __call__(self, sample: npt.ArrayLike) -> FloatArray:
-        """The sample with its non-finite elements held (a buffer, overwritten by the next
-        call)."""
-        x = np.asarray(sample, dtype=np.float64)
-        # One pass over Python floats: a few times cheaper than np.isfinite(x).all() on the
-        # few elements of a sensor channel, and the same test.
-        if all(map(math.isfinite, x.ravel().tolist())):
-            self.value[...] = x
-        else:
-            ok = np.isfinite(x)
-            self.invalid_count += 1
-            self.value[ok] = x[ok]
-        return self.value
 
 
 def _rot_z(yaw: float) -> FloatArray:
@@ -124,6 +104,7 @@ class BaseStateEstimator:
         velocity_time_constant: float = 0.01,
         heading_time_constant: float = 0.0,
         track_com: bool = False,
+        sensor_checks: SensorChecksConfig | None = None,
     ) -> None:
         self.model = model
         self.attitude = attitude
@@ -152,8 +133,14 @@ class BaseStateEstimator:
         self._dt = dt
         self._alpha = 1.0 - math.exp(-dt / velocity_time_constant)
         self._initialized = False
-        self._gyro = HoldLastValid(3)
-        self._accel = HoldLastValid(3)
+        checks = sensor_checks or SensorChecksConfig()
+        guard = {"dt": dt, "bridge_time": checks.bridge_time, "stuck_time": checks.stuck_time}
+        #: The trunk IMU's samples as the filters use them (held, gated, checked).
+        gyro_gate, accel_gate = checks.gate_imu_gyro, checks.gate_imu_accelerometer
+        self.gyro_guard = SensorGuard(3, gyro_gate if gyro_gate > 0.0 else math.inf, **guard)
+        self.accel_guard = SensorGuard(3, accel_gate if accel_gate > 0.0 else math.inf, **guard)
+        #: Ticks at which the gyro was invalid and the stance kinematics gave the rate.
+        self.gyro_bridged_by_kinematics = 0
         self._quat = np.zeros(4)
         self.track_com = track_com
         self.com_from_base_in_world = np.zeros(3)
@@ -177,12 +164,15 @@ class BaseStateEstimator:
     @property
     def invalid_counts(self) -> dict[str, int]:
         """Ticks whose gyro or accelerometer sample had a non-finite element (held over)."""
-        return {"imu_gyro": self._gyro.invalid_count, "imu_accel": self._accel.invalid_count}
+        return {
+            "imu_gyro": self.gyro_guard.invalid_count,
+            "imu_accel": self.accel_guard.invalid_count,
+        }
 
     @property
     def last_accel(self) -> FloatArray:
         """The accelerometer reading of the last update, IMU frame (m/s^2), NaN-free."""
-        return self._accel.value
+        return self.accel_guard.value
 
     @property
     def anchors(self) -> dict[str, FloatArray]:
@@ -210,8 +200,10 @@ class BaseStateEstimator:
             slipping: Stance feet that must not anchor the odometry (they are sliding).
         """
         load = np.asarray(loads, dtype=np.float64).tolist()
-        gyro = self._gyro(gyro_in_imu)
-        accel = self._accel(accel_in_imu)
+        gyro = self.gyro_guard(gyro_in_imu)
+        accel = self.accel_guard(accel_in_imu)
+        if not self.gyro_guard.row_valid[0]:
+            gyro = self._kinematic_gyro(joint_positions, joint_velocities, stance, slipping, gyro)
         self.attitude.update(gyro, accel)
         rot_yaw = (
             self._rot_yaw0
@@ -285,6 +277,40 @@ class BaseStateEstimator:
         return BaseState(
             self.position.copy(), self._quat.copy(), self.velocity.copy(), omega_world.copy()
         )
+
+    def _kinematic_gyro(
+        self,
+        joint_positions: FloatArray,
+        joint_velocities: FloatArray,
+        stance: Sequence[str],
+        slipping: Collection[str],
+        held: FloatArray,
+    ) -> FloatArray:
+        """The rate gyro's stand-in while it is invalid (stuck, or lost beyond
+        ``bridge_time``): the trunk's angular velocity that keeps the anchored stance soles
+        from turning, in the IMU frame, plus the EKF's bias estimate (which the filter
+        subtracts again). Without an anchored sole, the held sample."""
+        feet = [f for f in FOOT_NAMES if f in stance and f not in slipping and f in self._anchors]
+        if not feet:
+            return held
+        q, v = self._q, self._v
+        q[self.model.joint_q_select] = joint_positions
+        v[:6] = 0.0
+        v[self.model.joint_v_select] = joint_velocities
+        pm, data = self._pm, self._data
+        pin.forwardKinematics(pm, data, q, v)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        # A sole that does not turn: omega_base + omega_sole_relative = 0 (base axes).
+        omega_rel = np.mean(
+            [
+                pin.getFrameVelocity(pm, data, self._foot_ids[FOOT_NAMES.index(f)], lwa).angular
+                for f in feet
+            ],
+            axis=0,
+        )
+        self.gyro_bridged_by_kinematics += 1
+        bias = self.attitude.ekf.gyro_bias_view
+        return np.asarray(self._rot_imu_in_base.T @ (-omega_rel) + bias, dtype=np.float64)
 
     def _correct_heading(self, soles: dict[str, tuple[float, FloatArray]]) -> None:
         """One step of the heading loop (module docstring) from the anchored stance soles:

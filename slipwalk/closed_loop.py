@@ -108,9 +108,11 @@ def robot_stack_of(
     """The robot stack of ``settings`` on the simulated robot, from its first ``reading``
     (``reactions`` None: a walker without slip reactions)."""
     s = settings
+    half = (0.5 * model.sole_length, 0.5 * model.sole_width)
+    points = tuple((fx * half[0], fy * half[1]) for fx, fy in s.sensors.sole_points)
     return RobotStack(
         model,
-        robot_spec_of(description),
+        replace(robot_spec_of(description), sole_points_in_foot=points),
         reading,
         estimator=s.estimator,
         attitude=s.attitude,
@@ -123,6 +125,7 @@ def robot_stack_of(
         initial_base_xy=s.sim.initial_base_xy,
         initial_yaw=s.sim.initial_yaw,
         base_override=base_override,
+        sensor_checks=s.sensor_checks,
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from slipwalk.controller.config import ControllerConfig
 from slipwalk.controller.gait_config import GaitConfig
 from slipwalk.controller.reactions_config import ReactionsConfig
+from slipwalk.controller.sensor_checks_config import SensorChecksConfig
 from slipwalk.core.config import config_section, setting
 from slipwalk.core.errors import FieldError
 from slipwalk.course_config import CourseConfig
@@ -48,6 +49,11 @@ class Settings:
     gait: GaitConfig = setting(default_factory=GaitConfig, unit="-", doc="the walk")
     controller: ControllerConfig = setting(
         default_factory=ControllerConfig, unit="-", doc="whole-body controller"
+    )
+    sensor_checks: SensorChecksConfig = setting(
+        default_factory=SensorChecksConfig,
+        unit="-",
+        doc="spike gates, dropout bridging and stuck-sensor detection on the robot",
     )
     reactions: ReactionsConfig = setting(
         default_factory=ReactionsConfig, unit="-", doc="what the walker does with the predictor"

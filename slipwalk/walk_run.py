@@ -69,6 +69,15 @@ def log_columns(n_axes: int, n_joints: int) -> list[Column]:
         c("step_index", (), "i2", "1", "index of the step being prepared or swung"),
         c("finished", (), "?", "-", "the walk plan is finished"),
         c("sigma", (), "f4", "1", "slip governor's slow-down level (1: nominal gait)"),
+        c(
+            "sensor_faults",
+            (7,),
+            "i1",
+            "-",
+            "this tick's faults per sensor channel (joint_position, joint_velocity, ankle_ft, "
+            "foot_accelerometer, sole_force, imu_gyro, imu_accelerometer), bits: 1 invalid, "
+            "2 gated, 4 bridged, 8 stuck",
+        ),
         c("base_position", (3,), "f8", "m", "ground truth: root frame origin, world"),
         c("base_orientation", (4,), "f8", "1", "ground truth: root frame quaternion (x,y,z,w)"),
         c("base_velocity", (3,), "f8", "m/s", "ground truth: root frame velocity, world"),
@@ -228,6 +237,7 @@ class TickLogger:
         r[at["finished"]] = out.pattern.finished
         reactions = loop.stack.walker.reactions
         r[at["sigma"]] = 1.0 if reactions is None else reactions.sigma
+        r[span["sensor_faults"]] = loop.stack.sensor_flags()
         r[span["base_position"]] = truth.base_position_in_world.tolist()
         r[span["base_orientation"]] = truth.base_orientation_in_world.tolist()
         r[span["base_velocity"]] = truth.base_linear_velocity_in_world.tolist()
@@ -502,6 +512,12 @@ def run_walk(
             invalid = loop.stack.invalid_samples()
             counts["invalid_samples"] = invalid
             counts["invalid_samples_total"] = int(sum(invalid.values()))
+            faults = loop.stack.sensor_faults()
+            counts["sensor_faults"] = faults
+            counts["sensor_faults_total"] = {
+                kind: int(sum(c[kind] for name, c in faults.items() if name != "stand_ins"))
+                for kind in ("invalid", "gated", "bridged", "stuck")
+            }
             probe = None if reactions is None else reactions.probe
             for outcome in ("held", "slipped", "cut"):
                 counts[f"probes_{outcome}"] = (

@@ -26,7 +26,7 @@ DIGEST = ROOT / "tests" / "data" / "default_walk_3s.sha256"
 TIMING = frozenset({"control_us", "physics_us", "qp_solve_us"})
 # Columns added since the digest was taken, all zero in the default walk (a new column
 # must not change the others; it is left out so the stored digest stays comparable).
-ADDED = frozenset({"left.probe_force", "right.probe_force"})
+ADDED = frozenset({"left.probe_force", "right.probe_force", "sensor_faults"})
 # Columns added since, that are not zero: the CoM filter's, logged beside the odometry, and
 # the estimated base orientation.
 ESTIMATES = frozenset(

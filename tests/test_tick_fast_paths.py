@@ -26,7 +26,7 @@ from slipwalk.controller.polygon import (
     signed_distance_inside_polygon_xy,
 )
 from slipwalk.controller.robot_model import FrameTerms, RobotModel
-from slipwalk.controller.state_estimator import HoldLastValid
+from slipwalk.controller.sensor_guard import SensorGuard
 from slipwalk.controller.task_laws import (
     dcm_com_acceleration,
     dcm_com_acceleration_reference,
@@ -133,7 +133,8 @@ def test_model_update_gives_the_reference_terms(biped: RobotDescription) -> None
 
 
 class _HoldLastValidReference:
-    """The plain form of :class:`HoldLastValid`: NumPy's finite test on every sample."""
+    """The plain form of an ungated :class:`SensorGuard`: NumPy's finite test on every
+    sample, a non-finite element held at its last finite value."""
 
     def __init__(self, shape: int | tuple[int, ...]) -> None:
         self.value = np.zeros(shape)
@@ -150,12 +151,12 @@ class _HoldLastValidReference:
         return self.value
 
 
-def test_hold_last_valid_gives_the_reference_holds() -> None:
+def test_the_sensor_guard_holds_as_the_reference_does() -> None:
     """Held values and counts against the plain form, on samples with NaN, infinities, huge
     finite values (whose sum overflows) and non-contiguous arrays."""
     rng = np.random.default_rng(2)
     for shape in (3, (2, 6)):
-        fast, slow = HoldLastValid(shape), _HoldLastValidReference(shape)
+        fast, slow = SensorGuard(shape), _HoldLastValidReference(shape)
         for _ in range(400):
             x = rng.normal(0.0, 1.0, shape)
             bad = rng.random(shape) < 0.1

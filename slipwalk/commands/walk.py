@@ -59,6 +59,15 @@ def print_summary(metrics: dict[str, object], out: str) -> None:
     if isinstance(invalid, dict) and any(invalid.values()):
         faulty = ", ".join(f"{name} {n}" for name, n in invalid.items() if n)
         lines.insert(-1, f"invalid sensor samples (held or skipped): {faulty}")
+    faults = metrics.get("sensor_faults")
+    if isinstance(faults, dict):
+        per_channel = [
+            f"{name} " + " ".join(f"{kind} {n}" for kind, n in c.items() if n)
+            for name, c in faults.items()
+            if isinstance(c, dict) and any(c.values())
+        ]
+        if per_channel:
+            lines.insert(-1, "sensor faults (ticks): " + "; ".join(per_channel))
     print("\n".join(lines))  # noqa: T201 - the command's report
 
 
