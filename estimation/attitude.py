@@ -29,9 +29,9 @@ disturbance the filter cannot separate from gravity, modeled as white), and an i
 that grows when the reading's norm departs from g (dynamic motion). Beyond ``accel_gate``
 the correction is skipped. The estimate starts from the first finite sample whose norm is
 within ``initial_accel_tolerance`` of g (the robot at rest: a transient would set a wrong
-tilt that stage 1 then takes seconds to correct). Only the part of the linear acceleration that changes the norm
-is detected: a lateral acceleration at constant norm still tilts the estimate, low-pass
-filtered with the stage's time constant
+tilt that stage 1 then takes seconds to correct). Only the part of the linear acceleration
+that changes the norm is detected: a lateral acceleration at constant norm still tilts the
+estimate, low-pass filtered with the stage's time constant
 :math:`\tau_1 \approx \sqrt{N_a^2 + N_{lin}^2} / (g \sqrt{N_\omega^2 + N_t^2})` (about 1 s
 with the defaults). A gyro bias :math:`\beta` leaves a tilt lag of about
 :math:`|\beta_\perp| \tau_1` rad (1.1 deg for 0.02 rad/s): with the paper's sequential
