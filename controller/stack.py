@@ -56,6 +56,7 @@ __all__ = ["ControlInputs", "RobotReading", "RobotSpec", "RobotStack"]
 
 FloatArray = npt.NDArray[np.float64]
 _ZERO3 = np.zeros(3)
+_TENDS_TO_SLIP = 1  # FootEstimate.state
 
 
 def _gate(value: float) -> float:
@@ -182,6 +183,9 @@ class RobotStack:
         self.joints_bridged_by_velocity = 0
         #: Ticks at which a foot's ankle sensor was invalid and its sole sensors stood in.
         self.ankle_from_soles = 0
+        #: Per foot: no valid sensor gives its force this tick (the predictor skips it).
+        self.force_unknown = np.zeros(2, dtype=bool)
+        self._any_unknown = False
         points = robot.sole_points_in_foot
         if points and len(points) != n_points:
             raise ValueError(
@@ -363,8 +367,11 @@ class RobotStack:
         wrench = self._wrench(reading.ankle_wrench_in_foot)
         self.foot_accel = self._foot_accel(reading.foot_specific_force_in_foot)
         self.sole_forces = self._sole(np.reshape(reading.sole_forces_in_foot, (2, -1)))
+        if self._any_unknown:
+            self.force_unknown[:] = False
         if not self._wrench.all_valid:
             wrench = self._ankle_stand_in(wrench)
+        self._any_unknown = bool(self.force_unknown.any())
         return ControlInputs(reading.time, jq, jv, wrench)
 
     def _bridge_joints(self, held: FloatArray, velocities: FloatArray) -> FloatArray:
@@ -381,7 +388,9 @@ class RobotStack:
         """The ankle wrenches with each invalid sensor's row replaced by what its foot's sole
         sensors measure, taken to the ankle point (a massless foot: the floor's force on the
         sole is the foot's force on the leg, its moment about the ankle the sum of the lever
-        arms' moments), or by NaN where those are invalid too (the foot is unknown)."""
+        arms' moments), or by zeros where those are invalid too: no load known, the walker
+        takes the contact from the plan's timing, and the foot is unknown to the slip
+        predictor (:attr:`force_unknown`)."""
         out = held.copy()
         for i in range(2):
             if self._wrench.row_valid[i]:
@@ -390,7 +399,8 @@ class RobotStack:
                 out[i] = ankle_wrench_from_soles(self.sole_forces[i], self._sole_arms[i])
                 self.ankle_from_soles += 1
             else:
-                out[i] = np.nan
+                out[i] = 0.0
+                self.force_unknown[i] = True
         return out
 
     def _base(self, base_override: BaseState | None) -> BaseState:
@@ -465,6 +475,9 @@ class RobotStack:
         ankle = self.inputs.ankle_wrench_in_foot
         if self._force_model is not None:
             ankle = self._model_wrenches()
+        elif self._any_unknown:
+            ankle = ankle.copy()
+            ankle[self.force_unknown] = np.nan
         self.predictor_wrenches = ankle
         # Python floats (the same arithmetic as on NumPy scalars, without their cost).
         wrenches = ankle.tolist()
@@ -497,7 +510,9 @@ class RobotStack:
             else:
                 p.update(-w[0], -w[1], w[2], a[0], a[1], mz=torsion, rho=rho)
             e = self.estimates[FOOT_NAMES[i]]
-            e.state = p.state
+            # A foot whose force no sensor gives (its ankle sensor and its sole sensors
+            # invalid) is unknown, not sticking: tends to slip, for the reactions.
+            e.state = p.state if math.isfinite(w[2]) else max(p.state, _TENDS_TO_SLIP)
             e.slip_detected = p.slip_detected
             e.mu_c = min(axis.f_c for axis in p.axes)
             e.mu_suf = min(axis.f_suf for axis in p.axes)
