@@ -26,6 +26,7 @@ as bits (1, 2, 4, 8).
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 import numpy.typing as npt
@@ -76,8 +77,8 @@ class SensorGuard:
                 raise ValueError(f"gate must be > 0, got {value!r}")
         self._gated_on = bool(np.isfinite(self._gate).any())
         self._pgated_on = bool(np.isfinite(self._pgate).any())
-        self._gate_list = self._gate.ravel().tolist()
-        self._pgate_list = self._pgate.ravel().tolist()
+        self._gate_list = _gates(self._gate)
+        self._pgate_list = _gates(self._pgate)
         self._bridge_ticks = math.inf if not math.isfinite(bridge_time) else bridge_time / dt
         self._stuck_ticks = stuck_time / dt if stuck_time > 0.0 else math.inf
         self._seen = np.zeros(shape, dtype=bool)
@@ -85,7 +86,11 @@ class SensorGuard:
         self._pending_value = np.zeros(shape)
         self._held_ticks = np.zeros(shape)
         self._last_raw: list[float] | None = None
-        self._repeats = np.zeros(self._rows)
+        self._repeats = [0] * self._rows
+        self._accepted: list[float] = self.value.ravel().tolist()  # the value, as floats
+        self._seen_all = False  # every element has had a finite sample
+        self._any_held = False  # an element was held at the last tick
+        self._all_valid = True  # every row is valid
         #: Per row (sensor): usable (not stuck, nothing bridged beyond ``bridge_time``).
         self.row_valid = np.ones(self._rows, dtype=bool)
         #: The last tick's faults as bits: 1 invalid, 2 gated, 4 bridged, 8 stuck.
@@ -129,17 +134,18 @@ class SensorGuard:
             self._seen_all
             and all(map(math.isfinite, raw))
             and (
-                self._within_gates(raw, a.ravel().tolist(), self._gate_list)
+                (not self._gated_on or _within(raw, self._accepted, self._gate_list))
                 if prediction is None
-                else self._within_gates(raw, prediction, self._pgate_list)
+                else (not self._pgated_on or _within(raw, prediction, self._pgate_list))
             )
         ):
             a[...] = x
+            self._accepted = raw
             if self._any_held:
                 self._held_ticks[...] = 0.0
                 self._pending[...] = False
                 self._any_held = False
-            if stuck is not None and stuck.any():
+            if stuck is not None:
                 self.row_valid[:] = ~stuck
                 self._all_valid = False
                 self.flags = STUCK
@@ -151,17 +157,6 @@ class SensorGuard:
             return a
         self._slow(x, stuck, prediction)
         return a
-
-    def _within_gates(self, raw: list[float], reference: list[float], gates: list[float]) -> bool:
-        if gates is self._gate_list and not self._gated_on:
-            return True
-        if gates is self._pgate_list and not self._pgated_on:
-            return True
-        return all(abs(u - v) <= g for u, v, g in zip(raw, reference, gates, strict=True))
-
-    _seen_all = False
-    _any_held = False
-    _all_valid = True
 
     def _slow(
         self,
@@ -208,28 +203,47 @@ class SensorGuard:
         if held.any():
             self.bridged_count += 1
             flags |= BRIDGED
-        if stuck_rows is not None and stuck_rows.any():
+        if stuck_rows is not None:
             flags |= STUCK
         self.flags = flags
+        self._accepted = a.ravel().tolist()
         self._update_valid(stuck_rows)
 
-    def _check_stuck(self, raw: list[float]) -> npt.NDArray[np.bool_]:
+    def _check_stuck(self, raw: list[float]) -> npt.NDArray[np.bool_] | None:
+        """Count each row's exact repeats; the stuck rows, or None if none is (Python floats:
+        it runs every tick)."""
         last = self._last_raw
         self._last_raw = raw
-        rows = self._rows
         if last is None:
-            return self._repeats >= self._stuck_ticks
-        n = len(raw) // rows
-        for r in range(rows):
-            lo = r * n
-            if raw[lo : lo + n] == last[lo : lo + n] and all(map(math.isfinite, raw[lo : lo + n])):
-                self._repeats[r] += 1.0
+            return None
+        rows, limit, repeats = self._rows, self._stuck_ticks, self._repeats
+        if rows == 1:  # one sensor: the whole sample
+            if raw[0] == last[0] and raw == last and all(map(math.isfinite, raw)):
+                repeats[0] += 1
+                if repeats[0] >= limit:
+                    self.stuck_count += 1
+                    return np.ones(1, dtype=bool)
             else:
-                self._repeats[r] = 0.0
-        stuck = self._repeats >= self._stuck_ticks
-        if stuck.any():
-            self.stuck_count += 1
-        return stuck
+                repeats[0] = 0
+            return None
+        n = len(raw) // rows
+        stuck = False
+        for r in range(rows):
+            lo, hi = r * n, (r + 1) * n
+            # A live sensor's first axis almost always differs already: no slices then.
+            if (
+                raw[lo] == last[lo]
+                and raw[lo:hi] == last[lo:hi]
+                and all(map(math.isfinite, raw[lo:hi]))
+            ):
+                repeats[r] += 1
+                stuck = stuck or repeats[r] >= limit
+            else:
+                repeats[r] = 0
+        if not stuck:
+            return None
+        self.stuck_count += 1
+        return np.array([c >= limit for c in repeats])
 
     def _update_valid(self, stuck_rows: npt.NDArray[np.bool_] | None) -> None:
         out = (self._held_ticks > self._bridge_ticks).reshape(self._rows, -1).any(axis=1)
@@ -237,3 +251,16 @@ class SensorGuard:
             out |= stuck_rows
         self.row_valid[:] = ~out
         self._all_valid = not out.any()
+
+
+def _gates(gate: FloatArray) -> list[float] | float:
+    """The gates as :func:`_within` takes them: one float when every element has the same."""
+    values = gate.ravel().tolist()
+    return values[0] if len(set(values)) == 1 else values
+
+
+def _within(raw: list[float], reference: list[float], gates: list[float] | float) -> bool:
+    """Every element within its gate of the reference (one gate for all, or one each)."""
+    if isinstance(gates, float):
+        return max(map(abs, map(operator.sub, raw, reference))) <= gates
+    return all(abs(u - v) <= g for u, v, g in zip(raw, reference, gates, strict=True))
