@@ -84,6 +84,9 @@ class BaseStateEstimator:
         dt: Tick period (s).
         velocity_time_constant: Low-pass time constant of the linear velocity (s).
         track_com: Also compute the CoM relative to the base every tick.
+        sensor_checks: The IMU's spike gates, bridging and stuck check (``[sensor_checks]``;
+            the robot stack passes its own); None: a lost sample is held, nothing else (a
+            synthetic signal that repeats exactly is not a stuck sensor).
 
     Attributes:
         com_from_base_in_world: With ``track_com``, the CoM minus the base origin, world
@@ -133,12 +136,16 @@ class BaseStateEstimator:
         self._dt = dt
         self._alpha = 1.0 - math.exp(-dt / velocity_time_constant)
         self._initialized = False
-        checks = sensor_checks or SensorChecksConfig()
-        guard = {"dt": dt, "bridge_time": checks.bridge_time, "stuck_time": checks.stuck_time}
-        #: The trunk IMU's samples as the filters use them (held, gated, checked).
-        gyro_gate, accel_gate = checks.gate_imu_gyro, checks.gate_imu_accelerometer
-        self.gyro_guard = SensorGuard(3, gyro_gate if gyro_gate > 0.0 else math.inf, **guard)
-        self.accel_guard = SensorGuard(3, accel_gate if accel_gate > 0.0 else math.inf, **guard)
+        #: The trunk IMU's samples as the filters use them (held, and with ``sensor_checks``
+        #: gated and checked).
+        if sensor_checks is None:
+            self.gyro_guard, self.accel_guard = SensorGuard(3), SensorGuard(3)
+        else:
+            c = sensor_checks
+            guard = {"dt": dt, "bridge_time": c.bridge_time, "stuck_time": c.stuck_time}
+            gyro_gate, accel_gate = c.gate_imu_gyro, c.gate_imu_accelerometer
+            self.gyro_guard = SensorGuard(3, gyro_gate if gyro_gate > 0.0 else math.inf, **guard)
+            self.accel_guard = SensorGuard(3, accel_gate if accel_gate > 0.0 else math.inf, **guard)
         #: Ticks at which the gyro was invalid and the stance kinematics gave the rate.
         self.gyro_bridged_by_kinematics = 0
         self._quat = np.zeros(4)

@@ -11,6 +11,7 @@ import pytest
 
 from slipwalk.closed_loop import robot_model_of
 from slipwalk.controller.robot_model import RobotModel
+from slipwalk.controller.sensor_checks_config import SensorChecksConfig
 from slipwalk.controller.state_estimator import BaseStateEstimator
 from slipwalk.core.config import load_config
 from slipwalk.core.errors import ConfigError
@@ -146,3 +147,40 @@ def test_the_heading_is_handed_from_sole_to_sole_not_re_read_from_the_gyro(
     for k in range(20_000):
         odo.update(gyro, accel, q_stand, zeros, cycle[(k // 250) % 4], loads)
     assert abs(_yaw(odo.rotation)) < 2 * bias * tau
+
+
+def test_a_stuck_gyro_is_replaced_by_the_stance_kinematics(
+    standing: tuple[RobotModel, np.ndarray],
+) -> None:
+    """Standing still on both feet, the trunk gyro freezes at 0.3 rad/s of pitch rate for
+    0.5 s (noisy before, as a live gyro is). Integrated as it reads, the pitch turns at 0.3
+    rad/s against stage 1's accelerometer correction (time constant tau about 1 s): by the
+    end of the 0.5 s, 0.3 tau (1 - exp(-0.5 / tau)) = 0.12 rad (above 0.08 for any tau above
+    0.6 s). With the sensor checks the stuck gyro is found after ``stuck_time`` (0.05 s) and
+    the anchored soles, which do not turn, give the trunk's rate instead: the tilt stays
+    within what those 0.05 s of the stuck reading turn it, 0.015 rad."""
+    model, q_stand = standing
+    dt = 0.001
+    rng = np.random.default_rng(11)
+    loads, both, zeros = np.array([500.0, 500.0]), ("left", "right"), np.zeros(model.n_joints)
+    accel = np.array([0.0, 0.0, 9.81])
+
+    def pitch_after(checks: SensorChecksConfig | None) -> float:
+        odo = BaseStateEstimator(
+            model,
+            AttitudeEstimator.from_config(AttitudeConfig()),
+            initial_base_position_in_world=(0.0, 0.0, 0.0),
+            dt=dt,
+            sensor_checks=checks,
+        )
+        stuck = np.array([0.0, 0.3, 0.0])
+        for k in range(1000):  # to the end of the stuck interval
+            t = k * dt
+            live = rng.normal(0.0, 0.002, 3)
+            gyro = stuck if 0.5 <= t < 1.0 else live
+            odo.update(gyro, accel + rng.normal(0.0, 0.02, 3), q_stand, zeros, both, loads)
+        r = odo.rotation
+        return float(np.arctan2(-r[2, 0], np.hypot(r[2, 1], r[2, 2])))
+
+    assert abs(pitch_after(None)) > 0.08
+    assert abs(pitch_after(SensorChecksConfig())) < 0.015
