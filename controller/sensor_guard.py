@@ -85,7 +85,7 @@ class SensorGuard:
         self._pending = np.zeros(shape, dtype=bool)
         self._pending_value = np.zeros(shape)
         self._held_ticks = np.zeros(shape)
-        self._last_raw: list[float] | None = None
+        self._last_rows: list[list[float] | None] = [None] * self._rows
         self._repeats = [0] * self._rows
         self._accepted: list[float] = self.value.ravel().tolist()  # the value, as floats
         self._seen_all = False  # every element has had a finite sample
@@ -210,36 +210,25 @@ class SensorGuard:
         self._update_valid(stuck_rows)
 
     def _check_stuck(self, raw: list[float]) -> npt.NDArray[np.bool_] | None:
-        """Count each row's exact repeats; the stuck rows, or None if none is (Python floats:
-        it runs every tick)."""
-        last = self._last_raw
-        self._last_raw = raw
-        if last is None:
-            return None
-        rows, limit, repeats = self._rows, self._stuck_ticks, self._repeats
-        if rows == 1:  # one sensor: the whole sample
-            if raw[0] == last[0] and raw == last and all(map(math.isfinite, raw)):
-                repeats[0] += 1
-                if repeats[0] >= limit:
-                    self.stuck_count += 1
-                    return np.ones(1, dtype=bool)
-            else:
-                repeats[0] = 0
-            return None
+        """Count each row's exact repeats of its last finite sample; the stuck rows, or None
+        if none is (Python floats: it runs every tick). A lost sample (a non-finite element)
+        neither repeats nor changes a row: a frozen sensor that also drops samples is still
+        stuck."""
+        rows, limit, repeats, last_rows = (
+            self._rows,
+            self._stuck_ticks,
+            self._repeats,
+            self._last_rows,
+        )
         n = len(raw) // rows
         stuck = False
         for r in range(rows):
-            lo, hi = r * n, (r + 1) * n
-            # A live sensor's first axis almost always differs already: no slices then.
-            if (
-                raw[lo] == last[lo]
-                and raw[lo:hi] == last[lo:hi]
-                and all(map(math.isfinite, raw[lo:hi]))
-            ):
-                repeats[r] += 1
-                stuck = stuck or repeats[r] >= limit
-            else:
-                repeats[r] = 0
+            row = raw if rows == 1 else raw[r * n : (r + 1) * n]
+            if all(map(math.isfinite, row)):
+                last = last_rows[r]
+                last_rows[r] = row
+                repeats[r] = repeats[r] + 1 if row == last else 0
+            stuck = stuck or repeats[r] >= limit
         if not stuck:
             return None
         self.stuck_count += 1

@@ -128,3 +128,22 @@ def test_a_prediction_gates_what_the_last_value_cannot() -> None:
     assert float(guard(np.array([18.0]), [8.1])[0]) == 8.1
     assert float(guard(np.array([8.2]), [8.2])[0]) == 8.2
     assert guard.gated_count == 1 and guard.bridged_count == 1
+
+
+def test_a_frozen_sensor_that_drops_samples_is_still_stuck() -> None:
+    """The simulator freezes a stuck sensor before its dropouts: lost samples between the
+    repeats must not reset the count."""
+    rng = np.random.default_rng(5)
+    guard = SensorGuard(3, gate=math.inf, dt=0.001, stuck_time=0.02)
+    frozen = rng.normal(size=3)
+    for _ in range(10):
+        guard(rng.normal(size=3))
+    stuck_at = None
+    for k in range(100):
+        sample = np.full(3, np.nan) if rng.random() < 0.3 else frozen
+        guard(sample)
+        if stuck_at is None and not guard.row_valid[0]:
+            stuck_at = k
+    # 20 repeats of the frozen sample are needed; with 30 % of the ticks lost, they take
+    # about 29 ticks, and certainly fewer than the 100 here.
+    assert stuck_at is not None and stuck_at >= 20
