@@ -181,6 +181,9 @@ class RobotStack:
         self._inv_dt = 1.0 / dt
         #: Ticks at which the encoders were invalid and their velocities carried them.
         self.joints_bridged_by_velocity = 0
+        #: Ticks at which the joint velocities were invalid and the encoders' difference
+        #: stood in.
+        self.velocities_from_encoders = 0
         #: Ticks at which a foot's ankle sensor was invalid and its sole sensors stood in.
         self.ankle_from_soles = 0
         #: Per foot: no valid sensor gives its force this tick (the predictor skips it).
@@ -345,7 +348,8 @@ class RobotStack:
 
     def _inputs(self, reading: RobotReading) -> ControlInputs:
         """Every sensor channel through its guard; an invalid encoder group carried by the
-        velocities, an invalid ankle sensor replaced by its sole sensors' wrench (or NaN)."""
+        velocities, invalid velocities by the encoders' difference, an invalid ankle sensor
+        replaced by its sole sensors' wrench (or zeros: unknown)."""
         jq = self._jq(reading.joint_positions)
         # The velocities are gated against the encoders' difference while the encoders are
         # valid (a joint's velocity is that difference over the tick, give or take the noise).
@@ -360,6 +364,10 @@ class RobotStack:
             predicted = [(a - b) * rate for a, b in zip(q_now, q_prev, strict=True)]
         self._q_fresh = fresh
         jv = self._jv(reading.joint_velocities, predicted)
+        if not self._jv.all_valid and predicted is not None:
+            # The velocities are stuck or lost beyond bridge_time: the encoders' difference.
+            jv = np.asarray(predicted, dtype=np.float64)
+            self.velocities_from_encoders += 1
         if not self._jq.all_valid:
             jq = self._bridge_joints(jq, jv)
         elif self._q_bridge is not None:
@@ -591,8 +599,9 @@ class RobotStack:
         """Per sensor channel, the ticks counted by its
         :class:`~slipwalk.controller.sensor_guard.SensorGuard` (``invalid``, ``gated``,
         ``bridged``, ``stuck``), and under ``stand_ins`` the ticks at which another sensor
-        carried an invalid one (the encoders by their velocities, the gyro by the stance
-        kinematics, an ankle F/T sensor by its sole sensors)."""
+        carried an invalid one (the encoders by their velocities and the velocities by the
+        encoders' difference, the gyro by the stance kinematics, an ankle F/T sensor by its
+        sole sensors)."""
         est = self.estimator
         return {
             "joint_position": self._jq.counts,
@@ -604,6 +613,7 @@ class RobotStack:
             "imu_accelerometer": est.accel_guard.counts,
             "stand_ins": {
                 "joint_position_from_velocity": self.joints_bridged_by_velocity,
+                "joint_velocity_from_encoders": self.velocities_from_encoders,
                 "imu_gyro_from_kinematics": est.gyro_bridged_by_kinematics,
                 "ankle_ft_from_soles": self.ankle_from_soles,
             },
