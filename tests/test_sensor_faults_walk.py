@@ -57,3 +57,36 @@ def test_a_foot_without_any_force_sensor_is_unknown(tmp_path: Path) -> None:
         assert stack.estimates["left"].state == 0
     finally:
         loop.close()
+
+
+def test_stuck_joint_velocities_are_replaced_by_the_encoders_difference(tmp_path: Path) -> None:
+    """The joint velocities freeze from 1.2 to 1.5 s, while the robot walks. Found stuck after
+    ``stuck_time`` (0.05 s), they are replaced by the encoders' difference over the tick,
+    whose noise (1e-4 rad, so 0.14 rad/s) the odometry's 10 ms velocity filter averages: the
+    base velocity stays within 0.1 m/s of the truth, where the frozen rates of a swinging leg
+    are off by rad/s."""
+    settings = load_config(
+        Settings,
+        DEFAULT,
+        [
+            "run.progress=false",
+            "sensors.joint_velocity.faults.stuck_start=1.2",
+            "sensors.joint_velocity.faults.stuck_duration=0.3",
+        ],
+    )
+    loop = ClosedLoop(settings, urdf_dir=tmp_path)
+    try:
+        dt = settings.sim.dt_physics
+        worst = 0.0
+        for k in range(round(1.5 / dt)):
+            _, truth, _ = loop.tick()
+            if k * dt > 1.26:
+                error = (
+                    loop.stack.base.linear_velocity_in_world - truth.base_linear_velocity_in_world
+                )
+                worst = max(worst, float(abs(error[:2]).max()))
+        stand_ins = loop.stack.sensor_faults()["stand_ins"]["joint_velocity_from_encoders"]
+        assert stand_ins >= round((0.3 - 0.05) / dt) - 2
+        assert worst < 0.1
+    finally:
+        loop.close()
