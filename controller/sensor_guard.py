@@ -31,6 +31,8 @@ import operator
 import numpy as np
 import numpy.typing as npt
 
+from slipwalk.controller.sensor_checks_config import SensorChecksConfig
+
 __all__ = ["BRIDGED", "GATED", "INVALID", "STUCK", "SensorGuard"]
 
 FloatArray = npt.NDArray[np.float64]
@@ -99,6 +101,26 @@ class SensorGuard:
         self.gated_count = 0
         self.bridged_count = 0
         self.stuck_count = 0
+
+    @classmethod
+    def from_checks(
+        cls,
+        shape: int | tuple[int, ...],
+        checks: SensorChecksConfig,
+        dt: float,
+        gate: float | tuple[float, ...],
+        prediction_gate: float | None = None,
+    ) -> SensorGuard:
+        """A guard with ``[sensor_checks]``'s bridging and stuck check; ``gate`` and
+        ``prediction_gate`` in that section's convention (0: none)."""
+        return cls(
+            shape,
+            _config_gate(gate),
+            dt=dt,
+            bridge_time=checks.bridge_time,
+            stuck_time=checks.stuck_time,
+            prediction_gate=None if prediction_gate is None else _config_gate(prediction_gate),
+        )
 
     @property
     def all_valid(self) -> bool:
@@ -240,6 +262,13 @@ class SensorGuard:
             out |= stuck_rows
         self.row_valid[:] = ~out
         self._all_valid = not out.any()
+
+
+def _config_gate(gate: float | tuple[float, ...]) -> float | tuple[float, ...]:
+    """A ``[sensor_checks]`` gate (0: none) as the guard takes it (none: infinite)."""
+    if isinstance(gate, tuple):
+        return tuple(g if g > 0.0 else math.inf for g in gate)
+    return gate if gate > 0.0 else math.inf
 
 
 def _gates(gate: FloatArray) -> list[float] | float:

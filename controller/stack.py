@@ -59,11 +59,6 @@ _ZERO3 = np.zeros(3)
 _TENDS_TO_SLIP = 1  # FootEstimate.state
 
 
-def _gate(value: float) -> float:
-    """A ``[sensor_checks]`` gate as :class:`SensorGuard` takes it (0: none, infinite)."""
-    return value if value > 0.0 else math.inf
-
-
 class RobotReading(Protocol):
     """What the stack reads of the robot's sensors each tick (the fields of
     ``slipwalk.sim.readings.SensorReading``; a real robot's driver provides the same)."""
@@ -161,19 +156,23 @@ class RobotStack:
         self.model = model
         n_joints = len(robot.standing_joint_positions)
         checks = sensor_checks or SensorChecksConfig()
-        guard = {"dt": dt, "bridge_time": checks.bridge_time, "stuck_time": checks.stuck_time}
-        self._jq = SensorGuard(n_joints, _gate(checks.gate_joint_position), **guard)
-        self._jv = SensorGuard(
+        self._jq = SensorGuard.from_checks(n_joints, checks, dt, checks.gate_joint_position)
+        self._jv = SensorGuard.from_checks(
             n_joints,
-            _gate(checks.gate_joint_velocity),
-            prediction_gate=_gate(checks.gate_joint_velocity_vs_encoders),
-            **guard,
+            checks,
+            dt,
+            checks.gate_joint_velocity,
+            prediction_gate=checks.gate_joint_velocity_vs_encoders,
         )
-        force, moment = _gate(checks.gate_ankle_force), _gate(checks.gate_ankle_moment)
-        self._wrench = SensorGuard((2, 6), (force, force, force, moment, moment, moment), **guard)
-        self._foot_accel = SensorGuard((2, 3), _gate(checks.gate_foot_accelerometer), **guard)
+        force, moment = checks.gate_ankle_force, checks.gate_ankle_moment
+        self._wrench = SensorGuard.from_checks(
+            (2, 6), checks, dt, (force, force, force, moment, moment, moment)
+        )
+        self._foot_accel = SensorGuard.from_checks(
+            (2, 3), checks, dt, checks.gate_foot_accelerometer
+        )
         n_points = np.shape(reading.sole_forces_in_foot)[1]
-        self._sole = SensorGuard((2, 3 * n_points), _gate(checks.gate_sole_force), **guard)
+        self._sole = SensorGuard.from_checks((2, 3 * n_points), checks, dt, checks.gate_sole_force)
         self._dt = dt
         self._q_bridge: FloatArray | None = None
         self._q_prev: list[float] | None = None

@@ -142,10 +142,8 @@ class BaseStateEstimator:
             self.gyro_guard, self.accel_guard = SensorGuard(3), SensorGuard(3)
         else:
             c = sensor_checks
-            guard = {"dt": dt, "bridge_time": c.bridge_time, "stuck_time": c.stuck_time}
-            gyro_gate, accel_gate = c.gate_imu_gyro, c.gate_imu_accelerometer
-            self.gyro_guard = SensorGuard(3, gyro_gate if gyro_gate > 0.0 else math.inf, **guard)
-            self.accel_guard = SensorGuard(3, accel_gate if accel_gate > 0.0 else math.inf, **guard)
+            self.gyro_guard = SensorGuard.from_checks(3, c, dt, c.gate_imu_gyro)
+            self.accel_guard = SensorGuard.from_checks(3, c, dt, c.gate_imu_accelerometer)
         #: Ticks at which the gyro was invalid and the stance kinematics gave the rate.
         self.gyro_bridged_by_kinematics = 0
         self._quat = np.zeros(4)
