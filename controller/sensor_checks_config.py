@@ -36,6 +36,16 @@ class SensorChecksConfig:
         "changes); 0: never (sensors without noise)",
         ge=0.0,
     )
+    startup_samples: int = setting(
+        2,
+        unit="1",
+        doc="readings of the robot at rest, beyond the first, that confirm the first reading's "
+        "encoders and joint velocities before the walk is planned from them (an element "
+        "beyond its gate of the readings' median takes the median); 0: the first reading as "
+        "it is",
+        ge=0,
+        le=100,
+    )
     gate_joint_position: float = setting(
         0.05, unit="rad", doc="spike gate of the joint encoders (per tick; 0: none)", ge=0.0
     )

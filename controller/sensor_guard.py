@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import math
 import operator
+import warnings
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -121,6 +123,30 @@ class SensorGuard:
             stuck_time=checks.stuck_time,
             prediction_gate=None if prediction_gate is None else _config_gate(prediction_gate),
         )
+
+    def start(self, sample: npt.ArrayLike, confirmations: Sequence[npt.ArrayLike]) -> None:
+        """Seed the guard, before its first call, with a first sample that more samples of
+        the same state confirm (a robot at rest, read a few times before it starts).
+
+        An element of ``sample`` within its gate of the median of all the samples is kept
+        as it is; one farther (a spike: the first sample has no history to be gated
+        against) or lost takes the median; an element that no sample has stays unseen. The
+        first call then gates its sample against the seeded value.
+        """
+        x = np.asarray(sample, dtype=np.float64)
+        if not confirmations:
+            return
+        samples = np.stack([x, *(np.asarray(c, dtype=np.float64) for c in confirmations)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # an element lost in every sample
+            median = np.nanmedian(samples, axis=0)
+        kept = np.abs(x - median) <= self._gate  # False where either is NaN
+        value = np.where(kept, x, median)
+        seen = np.isfinite(value)
+        self.value[seen] = value[seen]
+        self._seen |= seen
+        self._seen_all = bool(self._seen.all())
+        self._accepted = self.value.ravel().tolist()
 
     @property
     def all_valid(self) -> bool:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -132,6 +133,10 @@ class RobotStack:
         initial_base_xy: The base's initial horizontal position (m) for the odometry.
         initial_yaw: Its initial heading (rad).
         base_override: The base state of the first tick instead of the estimate's.
+        sensor_checks: ``[sensor_checks]``, the guards of every sensor channel.
+        startup_readings: More readings of the robot at rest, in the state of ``reading``:
+            they confirm its encoders and joint velocities (:meth:`SensorGuard.start`), so
+            that a spike in the first sample does not plan the walk from a wrong stance.
     """
 
     def __init__(
@@ -152,6 +157,7 @@ class RobotStack:
         initial_yaw: float = 0.0,
         base_override: BaseState | None = None,
         sensor_checks: SensorChecksConfig | None = None,
+        startup_readings: Sequence[RobotReading] = (),
     ) -> None:
         self.model = model
         n_joints = len(robot.standing_joint_positions)
@@ -198,6 +204,9 @@ class RobotStack:
             [sole_lever_arms(points, a) for a in robot.ankle_in_foot] if points else None
         )
         self.reading = reading
+        if startup_readings:
+            self._jq.start(reading.joint_positions, [r.joint_positions for r in startup_readings])
+            self._jv.start(reading.joint_velocities, [r.joint_velocities for r in startup_readings])
         self.inputs = self._inputs(reading)
         x0, y0 = initial_base_xy
         self.base_state = controller.base_state

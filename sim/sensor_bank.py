@@ -256,6 +256,27 @@ class SensorBank:
             x[s] = v.ravel()
         return self.measure_buffer(step, time)
 
+    def measure_apart(self, step: int, time: float, rng: np.random.Generator) -> list[Array]:
+        """The last :meth:`measure_buffer`'s true values measured again, with noise and faults
+        drawn from ``rng``, as copies, leaving the bank as it was (its own random stream, its
+        held and stuck samples, its returned arrays): extra samples of one state, for example
+        of a robot at rest before it starts, that change nothing the bank returns afterwards."""
+        own_rng, views = self._rng, self._views
+        out = None if self._out is None else self._out.copy()
+        last_clean, stuck = dict(self._last_clean), dict(self._stuck_values)
+        buffer = self._buffer.copy()
+        if self._has_bias:  # the last measure added it to the true values in place
+            self._buffer -= self._bias
+        self._rng = rng
+        try:
+            return [np.array(v) for v in self.measure_buffer(step, time)]
+        finally:
+            self._rng, self._views = own_rng, views
+            if out is not None and self._out is not None:
+                self._out[:] = out
+            self._last_clean, self._stuck_values = last_clean, stuck
+            self._buffer[:] = buffer
+
     def measure_buffer(self, step: int, time: float) -> list[Array]:
         """:meth:`measure` of the true values already written into :attr:`buffer`."""
         rng = self._rng

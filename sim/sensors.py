@@ -347,6 +347,31 @@ class SensorSuite:
         self.bank.pack(values)
         return self._reading(step, time, joint_torques, torques_clipped)
 
+    def read_apart(
+        self,
+        step: int,
+        time: float,
+        joint_torques: Array,
+        torques_clipped: npt.NDArray[np.bool_],
+        rng: np.random.Generator,
+    ) -> SensorReading:
+        """The last reading's true values measured again with noise and faults from ``rng``
+        (:meth:`~slipwalk.sim.sensor_bank.SensorBank.measure_apart`): the suite's next
+        readings are what they would have been without it."""
+        ft, facc, acc, gyro, q, dq, sole = self.bank.measure_apart(step, time, rng)
+        return new_sensor_reading(
+            time=time,
+            joint_positions=q,
+            joint_velocities=dq,
+            imu_specific_force_in_imu=acc,
+            imu_angular_velocity_in_imu=gyro,
+            ankle_wrench_in_foot=ft,
+            foot_specific_force_in_foot=facc,
+            sole_forces_in_foot=sole,
+            joint_torques_applied=joint_torques,
+            joint_torques_clipped=torques_clipped,
+        )
+
     def _reading(
         self,
         step: int,

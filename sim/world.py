@@ -362,6 +362,23 @@ class World:
         none.flags.writeable = False
         return self._read(zeros, none)
 
+    def readings_at_rest(self, count: int, seed: int) -> list[SensorReading]:
+        """``count`` more readings of the state of the last :meth:`reset`, with noise and
+        faults drawn from their own stream (``seed``): a robot at rest read again before its
+        controller starts, to confirm a first reading that a fault may have spoiled. The
+        world's own readings from the next :meth:`step` on are the same with or without them.
+
+        Raises:
+            RuntimeError: A physics step has run since the reset.
+        """
+        self._require_open()
+        if self._step != 0:
+            raise RuntimeError("readings_at_rest needs the state of a reset, before any step")
+        rng = np.random.default_rng([seed, 3])
+        zeros = np.zeros(self._n)
+        none = np.zeros(self._n, dtype=bool)
+        return [self.sensors.read_apart(0, 0.0, zeros, none, rng) for _ in range(count)]
+
     def apply_force(
         self,
         force_in_world: Sequence[float],

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -104,9 +105,11 @@ def robot_stack_of(
     reactions: ReactionsConfig | None,
     *,
     base_override: BaseState | None = None,
+    startup_readings: Sequence[SensorReading] = (),
 ) -> RobotStack:
     """The robot stack of ``settings`` on the simulated robot, from its first ``reading``
-    (``reactions`` None: a walker without slip reactions)."""
+    confirmed by ``startup_readings`` (``reactions`` None: a walker without slip
+    reactions)."""
     s = settings
     half = (0.5 * model.sole_length, 0.5 * model.sole_width)
     points = tuple((fx * half[0], fy * half[1]) for fx, fy in s.sensors.sole_points)
@@ -126,6 +129,7 @@ def robot_stack_of(
         initial_yaw=s.sim.initial_yaw,
         base_override=base_override,
         sensor_checks=s.sensor_checks,
+        startup_readings=startup_readings,
     )
 
 
@@ -180,8 +184,15 @@ class ClosedLoop:
                 # The truth leaves nothing to learn: no probe (it would ask a floor whose
                 # coefficient the oracle's cones already have).
                 reactions = replace(reactions, probe=replace(reactions.probe, enabled=False))
+        startup = self.world.readings_at_rest(s.sensor_checks.startup_samples, seed)
         self.stack = robot_stack_of(
-            s, self.model, d, self.reading, reactions, base_override=self._true_base()
+            s,
+            self.model,
+            d,
+            self.reading,
+            reactions,
+            base_override=self._true_base(),
+            startup_readings=startup,
         )
         #: In oracle mode, the truth that replaces the predictors' estimates for the
         #: reactions (the predictors still run and are logged).

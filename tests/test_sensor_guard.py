@@ -147,3 +147,40 @@ def test_a_frozen_sensor_that_drops_samples_is_still_stuck() -> None:
     # 20 repeats of the frozen sample are needed; with 30 % of the ticks lost, they take
     # about 29 ticks, and certainly fewer than the 100 here.
     assert stuck_at is not None and stuck_at >= 20
+
+
+def test_a_first_sample_confirmed_by_samples_at_rest_is_kept_bit_for_bit() -> None:
+    rng = np.random.default_rng(11)
+    state = rng.uniform(-1.0, 1.0, 6)
+    samples = state + 1e-3 * rng.standard_normal((3, 6))
+    guard = SensorGuard(6, gate=0.05)
+    guard.start(samples[0], list(samples[1:]))
+    np.testing.assert_array_equal(guard(samples[0]), samples[0])
+    assert guard.counts == {"invalid": 0, "gated": 0, "bridged": 0, "stuck": 0}
+
+
+def test_a_spiked_or_lost_first_sample_takes_the_median_of_the_samples_at_rest() -> None:
+    rng = np.random.default_rng(12)
+    state = rng.uniform(-1.0, 1.0, 6)
+    samples = state + 1e-3 * rng.standard_normal((3, 6))
+    first = samples[0].copy()
+    first[2] += 0.5  # a spike in the first sample: no history to gate it against
+    first[4] = math.nan  # and a lost element
+    guard = SensorGuard(6, gate=0.05)
+    guard.start(first, list(samples[1:]))
+    out = guard(first).copy()
+    keep = [0, 1, 3, 5]
+    np.testing.assert_array_equal(out[keep], first[keep])
+    for k in (2, 4):
+        assert out[k] == pytest.approx(np.nanmedian(np.stack([first, *samples[1:]])[:, k]))
+        assert abs(out[k] - state[k]) < 5e-3
+    assert guard.counts["gated"] == 1  # the spike, held at the confirmed value
+    # The next clean sample is taken as it comes (the spike is not pending confirmation).
+    nxt = state + 1e-3 * rng.standard_normal(6)
+    np.testing.assert_array_equal(guard(nxt), nxt)
+
+
+def test_without_a_gate_start_keeps_the_first_sample() -> None:
+    guard = SensorGuard(2)
+    guard.start([1.0, 2.0], [[5.0, 2.0], [5.0, 2.0]])
+    np.testing.assert_array_equal(guard.value, [1.0, 2.0])

@@ -310,3 +310,51 @@ def test_reset_at_a_position_and_heading(world: World) -> None:
     for foot in truth.feet:
         assert abs(foot.sole_position_in_world[2]) < 1e-9
     world.reset()
+
+
+@pytest.mark.parametrize("reuse_buffers", [False, True])
+def test_readings_at_rest_leave_the_world_as_it_was(reuse_buffers: bool) -> None:
+    """More readings of the reset state, from their own stream, change no later reading (nor
+    the first, even when its arrays are the buffers the world reuses), and are new samples of
+    the same state: the same truth, other noise."""
+    sensors = dataclasses.replace(
+        SensorsConfig(),
+        joint_position=ChannelConfig(
+            noise_std=(1e-3,), faults=FaultConfig(spike_probability=0.05, spike_magnitude=(0.5,))
+        ),
+    )
+
+    def run(extra: int) -> tuple[list[list[np.ndarray]], list[SensorReading]]:
+        with World(
+            RobotConfig(), FloorConfig(), sensors, SimConfig(), seed=5, reuse_buffers=reuse_buffers
+        ) as w:
+            pair = w.reset()
+            first = [np.array(a) for a in _arrays(pair)]
+            at_rest = w.readings_at_rest(extra, seed=5) if extra else []
+            arrays = [first, [np.array(a) for a in _arrays(pair)]]
+            reading = pair[0]
+            for _ in range(20):
+                pair = w.step(_pd(w, reading))
+                reading = pair[0]
+                arrays.append([np.array(a) for a in _arrays(pair)])
+            return arrays, at_rest
+
+    plain, _ = run(0)
+    confirmed, at_rest = run(3)
+    for x, y in zip([plain[0], *plain[2:]], [confirmed[0], *confirmed[2:]], strict=True):
+        for u, v in zip(x, y, strict=True):
+            assert np.array_equal(u, v, equal_nan=True)
+    for u, v in zip(confirmed[0], confirmed[1], strict=True):  # the first reading kept
+        assert np.array_equal(u, v, equal_nan=True)
+    first_q = confirmed[0][1]  # joint_positions: the second slot of SensorReading
+    assert len(at_rest) == 3
+    for r in at_rest:
+        assert r.time == 0.0
+        assert not np.array_equal(r.joint_positions, first_q)
+        # The same state: every joint within a spike (0.5 rad) + 6 sigma of the first's.
+        assert np.all(np.abs(r.joint_positions - first_q) < 1.0 + 6e-3)
+    with World(RobotConfig(), FloorConfig(), IDEAL, SimConfig(), seed=0) as w:
+        reading, _ = w.reset()
+        w.step(_pd(w, reading))
+        with pytest.raises(RuntimeError, match="before any step"):
+            w.readings_at_rest(1, seed=0)
