@@ -358,19 +358,8 @@ class SensorSuite:
         """The last reading's true values measured again with noise and faults from ``rng``
         (:meth:`~slipwalk.sim.sensor_bank.SensorBank.measure_apart`): the suite's next
         readings are what they would have been without it."""
-        ft, facc, acc, gyro, q, dq, sole = self.bank.measure_apart(step, time, rng)
-        return new_sensor_reading(
-            time=time,
-            joint_positions=q,
-            joint_velocities=dq,
-            imu_specific_force_in_imu=acc,
-            imu_angular_velocity_in_imu=gyro,
-            ankle_wrench_in_foot=ft,
-            foot_specific_force_in_foot=facc,
-            sole_forces_in_foot=sole,
-            joint_torques_applied=joint_torques,
-            joint_torques_clipped=torques_clipped,
-        )
+        values = self.bank.measure_apart(step, time, rng)
+        return _new_reading(time, values, joint_torques, torques_clipped)
 
     def _reading(
         self,
@@ -379,16 +368,28 @@ class SensorSuite:
         joint_torques: Array,
         torques_clipped: npt.NDArray[np.bool_],
     ) -> SensorReading:
-        ft, facc, acc, gyro, q, dq, sole = self.bank.measure_buffer(step, time)
-        return new_sensor_reading(
-            time=time,
-            joint_positions=q,
-            joint_velocities=dq,
-            imu_specific_force_in_imu=acc,
-            imu_angular_velocity_in_imu=gyro,
-            ankle_wrench_in_foot=ft,
-            foot_specific_force_in_foot=facc,
-            sole_forces_in_foot=sole,
-            joint_torques_applied=joint_torques,
-            joint_torques_clipped=torques_clipped,
-        )
+        values = self.bank.measure_buffer(step, time)
+        return _new_reading(time, values, joint_torques, torques_clipped)
+
+
+def _new_reading(
+    time: float,
+    values: list[Array],
+    joint_torques: Array,
+    torques_clipped: npt.NDArray[np.bool_],
+) -> SensorReading:
+    """The reading of the bank's channel arrays (in the order of
+    :data:`slipwalk.sim.config.CHANNEL_DIMS`)."""
+    ft, facc, acc, gyro, q, dq, sole = values
+    return new_sensor_reading(
+        time=time,
+        joint_positions=q,
+        joint_velocities=dq,
+        imu_specific_force_in_imu=acc,
+        imu_angular_velocity_in_imu=gyro,
+        ankle_wrench_in_foot=ft,
+        foot_specific_force_in_foot=facc,
+        sole_forces_in_foot=sole,
+        joint_torques_applied=joint_torques,
+        joint_torques_clipped=torques_clipped,
+    )
