@@ -23,12 +23,16 @@ walk starts, so that a test can monkeypatch it with an analytic stand-in (in-pro
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import logging
 import multiprocessing
+import os
+import signal
+import threading
 import traceback
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -248,10 +252,15 @@ def _run_pool(
     Submitting one walk per free process (not all at once: the executor would queue some
     ahead in its call queue, where they can no longer be cancelled) means that after Ctrl-C,
     which interrupts the running walks, no other walk starts while the pool shuts down.
+    SIGTERM to this process does what Ctrl-C does (:func:`_interrupt_on_sigterm`): the
+    walks are interrupted and keep what they wrote, and no worker process is left running.
     """
     ctx = multiprocessing.get_context("spawn")
     pending = iter(todo)
-    with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool:
+    with (
+        _interrupt_on_sigterm(),
+        ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool,
+    ):
         running: dict[Future[dict[str, Any]], RunJob] = {}
 
         def submit_next() -> None:
@@ -271,3 +280,27 @@ def _run_pool(
                     row = result_row(job.name, job.labels, None, f"{type(exc).__name__}: {exc}")
                 record(row)
                 submit_next()
+
+
+@contextlib.contextmanager
+def _interrupt_on_sigterm() -> Iterator[None]:
+    """While the pool runs, SIGTERM ends it as Ctrl-C does: the worker processes get SIGINT
+    (a walk interrupted keeps its log and an ``interrupted`` metrics.json), and this process
+    a KeyboardInterrupt (exit 130). Without it SIGTERM ends this process at once and the
+    spawned workers, which do not get it, walk on to the end of their runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        for child in multiprocessing.active_children():
+            if child.pid is not None:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(child.pid, signal.SIGINT)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -221,3 +226,47 @@ def test_real_short_walk_through_the_process_pool(tmp_path: Path) -> None:
     assert float(rows["generated"]["duration_s"]) == pytest.approx(1.5, abs=0.01)
     assert rows["urdf"]["status"] == "error" and "nonexistent" in rows["urdf"]["error"]
     assert (out / "runs" / "kind=generated_s0" / "log").is_dir()
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_sigterm_ends_a_sweep_like_ctrl_c_and_leaves_no_walk_running(tmp_path: Path) -> None:
+    """SIGTERM to `slipwalk sweep` (two walks in two processes): exit 130, the walks
+    interrupted with what they wrote kept, no worker process left running."""
+    out = tmp_path / "cut"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    argv = [sys.executable, "-m", "slipwalk.cli", "sweep", "--config", str(DEFAULT)]
+    argv += ["--seeds", "0-1", "--set", "run.duration=30", "--jobs", "2", "-q", "--out", str(out)]
+    driver = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    workers: set[int] = set()
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and not list(out.glob("runs/*/log/schema.json")):
+        workers |= _children(driver.pid)
+        time.sleep(0.2)
+    workers |= _children(driver.pid)
+    time.sleep(1.0)
+    driver.send_signal(signal.SIGTERM)
+    _, err = driver.communicate(timeout=120)
+    assert driver.returncode == 130, err
+    assert "Traceback" not in err, err
+    assert workers, "no worker process was seen"
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and any(Path(f"/proc/{p}").exists() for p in workers):
+        time.sleep(0.2)
+    left = [p for p in workers if Path(f"/proc/{p}").exists()]
+    assert not left, f"worker processes {left} still run"
+    metrics = [json.loads(p.read_text()) for p in out.glob("runs/*/metrics.json")]
+    assert metrics and all(m["interrupted"] for m in metrics)
