@@ -158,6 +158,17 @@ class EstimatorConfig:
         "quantile (Coulomb: no sample's |F_f| exceeds mu F_N, so the slip's upper forces are "
         "the ones that reach the cone)",
     )
+    slip_merge_time: float = setting(
+        0.0,
+        unit="s",
+        doc='extension, with slip_statistic "median" or "quantile": runs of detections less '
+        "than this apart are one slip episode; each run still takes Step 5 at once, and when "
+        "the episode ends F_c is raised to the statistic of all its samples where Eq. 58's "
+        "minimum over the runs left it lower (never above F_c before the episode): an "
+        "accelerometer flickers about Tr while a sole slides, and the lowest run is often the "
+        "sole catching as it stops; 0: no episodes",
+        ge=0.0,
+    )
     slip_quantile: float = setting(
         0.5,
         unit="1",
@@ -193,6 +204,15 @@ class EstimatorConfig:
         "carried in that stance before it (this floor's break-away) instead of the all-time "
         "peak (Eq. 59 holds it); F_st is then this floor's Stribeck drop and Eq. 56 raises F_c "
         "again when the foot sticks under larger forces on a better floor",
+    )
+    sticking_at_rest: bool = setting(
+        False,
+        unit="-",
+        doc="extension: Step 4 (Eq. 53, F_f = F_t) takes only samples at which the detector's "
+        "signal is below its threshold (the foot accelerometer under Tr, or the sole's friction "
+        "force within sole_force_threshold of F_t): a sample at which the foot accelerates, too "
+        "briefly for detection_time to call it a slip, is an impact, and its ankle force is not "
+        "the friction the floor holds (the paper: every sample not detected)",
     )
     recovery_rate: float = setting(
         0.0,

@@ -31,8 +31,9 @@ samples per second.
 
 Coverage: every configuration of :class:`~slipwalk.estimation.config.EstimatorConfig` (axes,
 domain, detector, detection_time, flag_hold, contact_settle_time, recovery, torsion_radius and
-its ``"sole_corners"`` model, every slip_statistic, static_reset_on_slip), invalid samples and
-the flush of a slip buffer at its capacity: there is no fallback to the interpreter.
+its ``"sole_corners"`` model, every slip_statistic, static_reset_on_slip, sticking_at_rest),
+invalid samples and the flush of a slip buffer at its capacity: there is no fallback to the
+interpreter.
 
 Compilation: on the first call in a process, ``cache=True``: the machine code is kept in
 ``__pycache__`` beside this file (or numba's user-wide cache directory, or
@@ -101,6 +102,8 @@ class KernelParams(NamedTuple):
     statistic: int  # STATISTIC_CODES
     slip_quantile: float  # 1
     static_reset: bool
+    sticking_at_rest: bool
+    merge_samples: int  # slip_merge_time in samples
     recovery_per_sample: float  # N or 1 per sample, 0: no recovery
     recovery_delay_samples: int
     margin: float  # F_ms, N or 1
@@ -136,6 +139,10 @@ class KernelState(NamedTuple):
     axis_state: IntArray
     slip_buffer: FloatArray
     slip_length: IntArray
+    slip_gap: IntArray
+    episode_buffer: FloatArray
+    episode_length: IntArray
+    episode_f_c: FloatArray
     contact_samples: IntArray
     since_flag: IntArray
     since_slip: IntArray
@@ -235,12 +242,11 @@ def _recovered(
 
 
 @_jit
-def _slip_statistic(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -> float:
-    """The median or quantile of the magnitudes of axis i's buffered slip (``_median``,
-    ``_quantile`` of slip_predictor); ``mags``: scratch of the buffer's capacity."""
-    n = s.slip_length[i]
+def _statistic(p: KernelParams, row: FloatArray, n: int, mags: FloatArray) -> float:
+    """The median or quantile of the magnitudes of ``row[:n]`` (``_median``, ``_quantile`` of
+    slip_predictor); ``mags``: scratch of the row's capacity."""
     for j in range(n):  # insertion sort of the magnitudes (no NaN: a total order)
-        v = abs(s.slip_buffer[i, j])
+        v = abs(row[j])
         m = j
         while m > 0 and mags[m - 1] > v:
             mags[m] = mags[m - 1]
@@ -254,6 +260,28 @@ def _slip_statistic(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -
     if lo + 1 >= n:
         return mags[n - 1]
     return mags[lo] + (position - lo) * (mags[lo + 1] - mags[lo])
+
+
+@_jit
+def _slip_statistic(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -> float:
+    """The statistic of axis i's buffered slip."""
+    return _statistic(p, s.slip_buffer[i], s.slip_length[i], mags)
+
+
+@_jit
+def _close_episode(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -> None:
+    """FootSlipPredictor._close_episode: F_c raised to the episode's statistic where its runs
+    took it lower, never above F_c before it; empty the episode."""
+    target = min(s.episode_f_c[i], _statistic(p, s.episode_buffer[i], s.episode_length[i], mags))
+    s.episode_length[i] = 0
+    if target > s.f_c[i]:
+        s.f_c[i] = target
+        if s.f_s[i] < target:
+            s.f_s[i] = target
+        f_st = s.f_s[i] - target
+        s.f_st[i] = f_st if f_st > 0.0 else 0.0
+        f_suf = target - p.margin
+        s.f_suf[i] = f_suf if f_suf > 0.0 else 0.0
 
 
 @_jit
@@ -324,6 +352,8 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                 for i in range(n_axes):
                     if s.slip_length[i] > 0:
                         _close_slip(p, s, i, mags)
+                    if s.episode_length[i] > 0:
+                        _close_episode(p, s, i, mags)
                 for i in range(n_axes):
                     s.stance_peak[i] = 0.0
                     s.axis_state[i] = _NO_SLIP
@@ -368,6 +398,8 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                     else:
                         d0 = abs(fx - ffx) >= p.sole_force_threshold
                         d1 = abs(fy - ffy) >= p.sole_force_threshold
+                r0 = d0
+                r1 = d1
                 if p.detection_samples > 1:
                     # detection_time: the detector must fire that long without a break.
                     s.detection_count[0] = s.detection_count[0] + 1 if d0 else 0
@@ -395,10 +427,18 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                         any_detected = True
                         f_f = (f0 if i == 0 else f1) * scale
                         if p.statistic != _STAT_MIN:
+                            if p.merge_samples > 0:
+                                if s.episode_length[i] == 0:
+                                    s.episode_f_c[i] = s.f_c[i]
+                                s.episode_buffer[i, s.episode_length[i]] = f_f
+                                s.episode_length[i] += 1
+                                s.slip_gap[i] = 0
                             s.slip_buffer[i, s.slip_length[i]] = f_f
                             s.slip_length[i] += 1
                             if s.slip_length[i] >= capacity:
                                 _close_slip(p, s, i, mags)
+                            if p.merge_samples > 0 and s.episode_length[i] >= capacity:
+                                _close_episode(p, s, i, mags)
                         else:
                             s.f_c[i], s.f_s[i], s.f_st[i], s.f_suf[i] = _slipped(
                                 s.f_c[i], s.f_s[i], s.stance_peak[i], p.margin, p.static_reset, f_f
@@ -406,6 +446,12 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                     else:
                         if s.slip_length[i] > 0:  # a slip just ended: Step 5 once
                             _close_slip(p, s, i, mags)
+                        if s.episode_length[i] > 0:
+                            s.slip_gap[i] += 1
+                            if s.slip_gap[i] > p.merge_samples:  # the episode ended
+                                _close_episode(p, s, i, mags)
+                        if p.sticking_at_rest and (r0 if i == 0 else r1):
+                            continue  # sticking_at_rest: an impact, not a sticking sample
                         s.f_c[i], s.f_s[i], s.f_suf[i] = _sticking(
                             s.f_c[i], s.f_s[i], s.f_st[i], p.margin, f_t
                         )

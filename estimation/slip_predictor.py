@@ -20,7 +20,12 @@ Per sample k, :meth:`FootSlipPredictor.update`:
 5. updates the estimates: Step 5 (Eqs. 58-61) if the detector fired, else Step 4
    (Eqs. 53-57); with the extension ``slip_statistic = "median"`` (or ``"quantile"``) Step 5
    runs once per detected slip, when it ends, with the median (or ``slip_quantile``) friction
-   force of the slip;
+   force of the slip, and with ``slip_merge_time`` once more over the whole episode of runs
+   less than that apart, raising F_c to the episode's statistic where its runs took it
+   lower; with the extension
+   ``sticking_at_rest`` Step 4 skips a sample at which the detector's raw signal fires (an
+   impact too short for ``detection_time``: the foot is accelerating, so Eq. 53's
+   :math:`F_f = F_t` does not hold);
 6. optionally (``recovery_rate > 0``, an extension against lock-in), raises the Coulomb
    estimate towards its prior while the foot is in contact and has not slipped for
    ``recovery_delay`` (:meth:`AxisFrictionEstimator.recover`).
@@ -105,9 +110,12 @@ class FootSlipPredictor:
         "_det_counts",
         "_det_samples",
         "_detector_accel",
+        "_episode_f_c",
+        "_episodes",
         "_fz_min",
         "_hold_samples",
         "_m_f",
+        "_merge_samples",
         "_norm",
         "_per_slip",
         "_quantile",
@@ -119,9 +127,11 @@ class FootSlipPredictor:
         "_since_flag",
         "_since_slip",
         "_slip_buffers",
+        "_slip_gaps",
         "_stance_peaks",
         "_static_reset",
         "_statistic",
+        "_sticking_at_rest",
         "_thr_contact",
         "_thr_force",
         "_tr",
@@ -165,7 +175,14 @@ class FootSlipPredictor:
         self._quantile = config.slip_quantile  # used by "quantile" only
         self._statistic = _median if config.slip_statistic == "median" else self._slip_quantile
         self._slip_buffers: list[list[float]] = [[] for _ in self.axis_names]
+        # slip_merge_time: each axis's open slip episode (its friction samples, F_c before it)
+        # and the samples since its last detection; 0 samples: no episodes.
+        self._merge_samples = round(config.slip_merge_time / config.sample_period)
+        self._episodes: list[list[float]] = [[] for _ in self.axis_names]
+        self._episode_f_c = [0.0] * len(self.axis_names)
+        self._slip_gaps = [0] * len(self.axis_names)
         self._static_reset = config.static_reset_on_slip
+        self._sticking_at_rest = config.sticking_at_rest
         self._stance_peaks = [0.0] * len(self.axis_names)
         self.axis_states = [_NO_SLIP] * len(self.axis_names)
         self.contact = False
@@ -187,12 +204,32 @@ class FootSlipPredictor:
             f_st = est.f_s - est.f_c
             est.f_st = f_st if f_st > 0.0 else 0.0
 
+    def _close_episode(self, i: int) -> None:
+        """The extension slip_merge_time, at the end of axis i's slip episode: Step 5 over the
+        whole episode, as a correction. Each run of detections has already lowered F_c to its
+        own statistic, and Eq. 58 kept the lowest; F_c is raised to the episode's statistic
+        where the runs took it lower, never above F_c before the episode."""
+        episode = self._episodes[i]
+        target = min(self._episode_f_c[i], self._statistic(episode))
+        episode.clear()
+        est = self.axes[i]
+        if target > est.f_c:
+            est.f_c = target
+            if est.f_s < target:
+                est.f_s = target
+            f_st = est.f_s - target
+            est.f_st = f_st if f_st > 0.0 else 0.0
+            f_suf = target - est.margin
+            est.f_suf = f_suf if f_suf > 0.0 else 0.0
+
     def _close_slips(self) -> None:
         """Apply Step 5 for slips still being collected (the foot left the floor)."""
         for i, buffer in enumerate(self._slip_buffers):
             if buffer:
                 self._slipped(i, self._statistic(buffer))
                 buffer.clear()
+            if self._episodes[i]:
+                self._close_episode(i)
 
     def reset(self) -> None:
         """Back to the initial estimates (Step 1) and zero counters."""
@@ -308,6 +345,7 @@ class FootSlipPredictor:
                     abs(fx - ffx) >= self._thr_force,
                     abs(fy - ffy) >= self._thr_force,
                 )
+        raw = detected
         if self._det_samples > 1:
             # Extension: the detector must fire for detection_time without a break.
             counts = self._det_counts
@@ -316,6 +354,7 @@ class FootSlipPredictor:
                 counts[i] = counts[i] + 1 if d else 0
                 persistent.append(counts[i] >= self._det_samples)
             detected = tuple(persistent)
+        at_rest_only = self._sticking_at_rest
         scale = 1.0 / fz if self._coefficient else 1.0
         worst = _NO_SLIP
         any_detected = False
@@ -331,10 +370,19 @@ class FootSlipPredictor:
                 any_detected = True
                 if self._per_slip:
                     buffer = self._slip_buffers[i]
-                    buffer.append(f[i] * scale)
+                    f_f = f[i] * scale
+                    if self._merge_samples:
+                        episode = self._episodes[i]
+                        if not episode:
+                            self._episode_f_c[i] = est.f_c
+                        episode.append(f_f)
+                        self._slip_gaps[i] = 0
+                    buffer.append(f_f)
                     if len(buffer) >= _MAX_SLIP_SAMPLES:
                         self._slipped(i, self._statistic(buffer))
                         buffer.clear()
+                    if self._merge_samples and len(self._episodes[i]) >= _MAX_SLIP_SAMPLES:
+                        self._close_episode(i)
                 else:
                     self._slipped(i, f[i] * scale)
             else:
@@ -342,6 +390,13 @@ class FootSlipPredictor:
                 if buffer:  # a slip just ended: Step 5 once, with its median friction
                     self._slipped(i, self._statistic(buffer))
                     buffer.clear()
+                if self._episodes[i]:
+                    gaps = self._slip_gaps
+                    gaps[i] += 1
+                    if gaps[i] > self._merge_samples:  # slip_merge_time without a detection
+                        self._close_episode(i)
+                if at_rest_only and raw[i]:
+                    continue  # Extension sticking_at_rest: an impact, not a sticking sample
                 est.update_sticking(f_t)
                 a = f_t if f_t >= 0.0 else -f_t
                 if a > self._stance_peaks[i]:
@@ -465,6 +520,8 @@ class FootSlipPredictor:
             statistic=STATISTIC_CODES[self.config.slip_statistic],
             slip_quantile=float(self._quantile),
             static_reset=bool(self._static_reset),
+            sticking_at_rest=bool(self._sticking_at_rest),
+            merge_samples=self._merge_samples,
             recovery_per_sample=float(self._recovery),
             recovery_delay_samples=self._recovery_delay_samples,
             margin=float(est.margin),
@@ -478,6 +535,9 @@ class FootSlipPredictor:
         buffer = np.zeros((len(self.axes), _MAX_SLIP_SAMPLES), dtype=np.float64)
         for i, values in enumerate(self._slip_buffers):
             buffer[i, : len(values)] = values
+        episodes = np.zeros((len(self.axes), _MAX_SLIP_SAMPLES), dtype=np.float64)
+        for i, values in enumerate(self._episodes):
+            episodes[i, : len(values)] = values
         axes = self.axes
 
         def floats(values: list[float]) -> npt.NDArray[np.float64]:
@@ -496,6 +556,10 @@ class FootSlipPredictor:
             axis_state=ints(*self.axis_states),
             slip_buffer=buffer,
             slip_length=ints(*(len(values) for values in self._slip_buffers)),
+            slip_gap=ints(*self._slip_gaps),
+            episode_buffer=episodes,
+            episode_length=ints(*(len(values) for values in self._episodes)),
+            episode_f_c=floats(self._episode_f_c),
             contact_samples=ints(self._contact_samples),
             since_flag=ints(self._since_flag),
             since_slip=ints(self._since_slip),
@@ -521,6 +585,12 @@ class FootSlipPredictor:
             state.slip_buffer[i, :length].tolist()
             for i, length in enumerate(state.slip_length.tolist())
         ]
+        self._slip_gaps = state.slip_gap.tolist()
+        self._episodes = [
+            state.episode_buffer[i, :length].tolist()
+            for i, length in enumerate(state.episode_length.tolist())
+        ]
+        self._episode_f_c = state.episode_f_c.tolist()
         self._contact_samples = int(state.contact_samples[0])
         self._since_flag = int(state.since_flag[0])
         self._since_slip = int(state.since_slip[0])

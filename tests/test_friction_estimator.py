@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -583,3 +584,82 @@ def test_flag_hold_extends_each_flag_and_never_outlives_the_contact() -> None:
         else:
             assert s_held == SlipState.NO_SLIP
     assert flicker > 0  # the signals do flicker, so the rule was exercised
+
+
+def _walking_config(**settings: Any) -> EstimatorConfig:
+    """One estimator on the tangential magnitude in the coefficient domain, the prior at 0.8
+    (as the walker runs it), with ``settings``."""
+    prior = FrictionPrior(coulomb=0.8, static=0.8, stribeck=0.0, margin=0.02)
+    return EstimatorConfig(axes="norm", domain="coefficient", coefficient=prior, **settings)
+
+
+def test_sticking_at_rest_keeps_an_impact_out_of_step_4() -> None:
+    """A foot sticking at 0.05 on a floor measured at 0.08 takes a 2 ms impact: its ankle reads
+    a tangential ratio of 0.45 while the foot accelerates at 40 m/s^2, too briefly for the
+    5 ms detection_time to call it a slip. With Eq. 53 on every undetected sample, F_f = F_t
+    and Eq. 56 takes F_c up to the impact's ratio; with sticking_at_rest the impact is not a
+    sticking sample (the foot is not at rest, so F_t is not its friction) and F_c stays."""
+    base = _walking_config(detection_time=0.005, static_reset_on_slip=True, slip_statistic="median")
+    out = {}
+    for at_rest in (False, True):
+        p = FootSlipPredictor(replace(base, sticking_at_rest=at_rest))
+        for _ in range(20):  # a slip at 0.08 sets the estimate
+            p.update(80.0 + base.foot_mass * 2.0, 0.0, 1000.0, 2.0, 0.0)  # F_f = 80 N (Eq. 5)
+        for _ in range(50):  # sticking at 0.05
+            p.update(50.0, 0.0, 1000.0, 0.0, 0.0)
+        assert p.axes[0].f_c == pytest.approx(0.08)
+        for _ in range(2):  # the impact
+            p.update(450.0, 0.0, 1000.0, 40.0, 0.0)
+        for _ in range(50):
+            p.update(50.0, 0.0, 1000.0, 0.0, 0.0)
+        out[at_rest] = p.axes[0].f_c
+    assert out[False] > 0.3  # Eq. 56: 0.45 - F_st
+    assert out[True] == pytest.approx(0.08)
+
+
+@pytest.mark.parametrize(("merge_time", "expected"), [(0.0, 0.05), (0.02, 0.08)])
+def test_slip_merge_time_takes_one_statistic_over_a_flickering_slip(
+    merge_time: float, expected: float
+) -> None:
+    """One slide at 0.08 whose detector flickers: runs of 20, 10 and 6 detected samples 8 ms
+    apart, the last one the sole catching as it stops (reading 0.05). Per run, Step 5 takes
+    each run's median at once and Eq. 58 keeps the lowest, the catch's 0.05; with the runs
+    one episode (gaps under slip_merge_time), F_c ends at the median of all 36 samples, the
+    slide's 0.08, once the episode is over, and each run still acted at once."""
+    cfg = _walking_config(slip_statistic="median", slip_merge_time=merge_time)
+    p = FootSlipPredictor(cfg)
+    a = 2.0  # m/s^2, above the detector's threshold
+    after_runs = []
+    for ratio, n in ((0.08, 20), (0.08, 10), (0.05, 6)):
+        for _ in range(n):
+            p.update(ratio * 1000.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+        for _ in range(8):  # the detector falls silent for 8 ms, the foot still loaded
+            p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+        after_runs.append(p.axes[0].f_c)
+    assert after_runs == pytest.approx([0.08, 0.08, 0.05])  # each run's Step 5 at once
+    for _ in range(30):  # at rest: the episode ends
+        p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(expected)
+    assert p.axes[0].f_suf == pytest.approx(expected - 0.02)
+
+
+def test_a_slip_episode_never_raises_f_c_above_its_value_before_the_slip() -> None:
+    """An episode whose median (0.3) lies above the estimate it started from (0.1, from an
+    earlier slip) ends at that 0.1, not at 0.3 (its last run had taken F_c to 0.09): a slip
+    is never evidence of more friction than was believed before it."""
+    cfg = _walking_config(slip_statistic="median", slip_merge_time=0.02)
+    p = FootSlipPredictor(cfg)
+    a = 2.0
+    for _ in range(10):  # an earlier slip at 0.1, its own episode
+        p.update(100.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+    for _ in range(30):
+        p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.1)
+    for ratio in (0.3, 0.3, 0.3, 0.09):  # runs at 0.3 (above F_c) and one at 0.09
+        for _ in range(6):
+            p.update(ratio * 1000.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+        for _ in range(5):
+            p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    for _ in range(30):
+        p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.1)

@@ -75,6 +75,14 @@ CONFIGS: dict[str, EstimatorConfig] = {
     "static_reset": EstimatorConfig(static_reset_on_slip=True),
     "static_reset_median": EstimatorConfig(static_reset_on_slip=True, slip_statistic="median"),
     "min_normal_force": EstimatorConfig(min_normal_force=-5.0),
+    "sticking_at_rest": EstimatorConfig(sticking_at_rest=True, detection_time=0.005),
+    "merge": EstimatorConfig(slip_statistic="median", slip_merge_time=0.02),
+    "merge_norm_static_reset": EstimatorConfig(
+        axes="norm", slip_statistic="median", slip_merge_time=0.05, static_reset_on_slip=True
+    ),
+    "sticking_at_rest_norm_sole": EstimatorConfig(
+        axes="norm", detector="sole_force", sticking_at_rest=True, detection_time=0.003
+    ),
     "everything": EstimatorConfig(
         **_CORNERS,
         domain="coefficient",
@@ -87,6 +95,8 @@ CONFIGS: dict[str, EstimatorConfig] = {
         slip_statistic="quantile",
         slip_quantile=0.75,
         static_reset_on_slip=True,
+        sticking_at_rest=True,
+        slip_merge_time=0.01,
     ),
 }
 
