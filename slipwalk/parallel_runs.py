@@ -31,6 +31,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -257,10 +258,8 @@ def _run_pool(
     """
     ctx = multiprocessing.get_context("spawn")
     pending = iter(todo)
-    with (
-        _interrupt_on_sigterm(),
-        ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx) as pool,
-    ):
+    with _interrupt_on_sigterm():
+        pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx)
         running: dict[Future[dict[str, Any]], RunJob] = {}
 
         def submit_next() -> None:
@@ -268,18 +267,43 @@ def _run_pool(
             if job is not None:
                 running[pool.submit(run_one, job, str(runs / job.name))] = job
 
-        for _ in range(max(1, workers)):
-            submit_next()
-        while running:
-            done, _ = wait(running, return_when=FIRST_COMPLETED)
-            for fut in done:
-                job = running.pop(fut)
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the worker process died (BrokenProcessPool)
-                    row = result_row(job.name, job.labels, None, f"{type(exc).__name__}: {exc}")
-                record(row)
+        try:
+            for _ in range(max(1, workers)):
                 submit_next()
+            while running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    job = running.pop(fut)
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # the worker process died (BrokenProcessPool)
+                        row = result_row(job.name, job.labels, None, f"{type(exc).__name__}: {exc}")
+                    record(row)
+                    submit_next()
+        except BaseException:
+            # Ctrl-C or SIGTERM: the workers were interrupted too (SIGINT); give their walks
+            # time to write what they have, then end any worker that is still there (one
+            # interrupted while it was starting up can leave the pool unable to shut down).
+            pool.shutdown(wait=False, cancel_futures=True)
+            _end_workers(_WORKER_GRACE_S)
+            raise
+        pool.shutdown(wait=True)
+
+
+#: How long an interrupted pool's workers get to write their walks' outputs before they are
+#: terminated (s).
+_WORKER_GRACE_S = 60.0
+
+
+def _end_workers(grace_s: float) -> None:
+    """Wait up to ``grace_s`` in all for this process's worker processes to exit, then
+    terminate those left."""
+    deadline = time.monotonic() + grace_s
+    for child in multiprocessing.active_children():
+        child.join(max(0.0, deadline - time.monotonic()))
+    for child in multiprocessing.active_children():
+        child.terminate()
+        child.join(5.0)
 
 
 @contextlib.contextmanager
