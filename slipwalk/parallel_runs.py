@@ -259,7 +259,9 @@ def _run_pool(
     ctx = multiprocessing.get_context("spawn")
     pending = iter(todo)
     with _interrupt_on_sigterm():
-        pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=ctx)
+        pool = ProcessPoolExecutor(
+            max_workers=max(1, workers), mp_context=ctx, initializer=_worker_signals
+        )
         running: dict[Future[dict[str, Any]], RunJob] = {}
 
         def submit_next() -> None:
@@ -288,6 +290,14 @@ def _run_pool(
             _end_workers(_WORKER_GRACE_S)
             raise
         pool.shutdown(wait=True)
+
+
+def _worker_signals() -> None:
+    """In each worker process: SIGINT interrupts the walk (KeyboardInterrupt), even where the
+    pool was started with SIGINT ignored (a background job of a non-interactive shell, nohup,
+    a test runner), a state that the workers would otherwise inherit; it is how an interrupted
+    pool stops its walks (:func:`_interrupt_on_sigterm`)."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 #: How long an interrupted pool's workers get to write their walks' outputs before they are

@@ -243,14 +243,24 @@ def _children(pid: int) -> set[int]:
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_sigterm_ends_a_sweep_like_ctrl_c_and_leaves_no_walk_running(tmp_path: Path) -> None:
-    """SIGTERM to `slipwalk sweep` (two walks in two processes): exit 130, the walks
-    interrupted with what they wrote kept, no worker process left running."""
+    """SIGTERM to `slipwalk sweep` (two walks in two processes), started with SIGINT ignored:
+    exit 130, the walks interrupted with what they wrote kept, no worker process left running,
+    well before the pool's grace period."""
     out = tmp_path / "cut"
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
     argv = [sys.executable, "-m", "slipwalk.cli", "sweep", "--config", str(DEFAULT)]
     argv += ["--seeds", "0-1", "--set", "run.duration=30", "--jobs", "2", "-q", "--out", str(out)]
-    driver = subprocess.Popen(argv, cwd=ROOT, env=env, stderr=subprocess.PIPE, text=True)
+    # Started with SIGINT ignored, as a background job of a non-interactive shell is (and as
+    # its workers would be too, by inheritance).
+    driver = subprocess.Popen(
+        argv,
+        cwd=ROOT,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
     workers: set[int] = set()
     deadline = time.monotonic() + 120.0
     while time.monotonic() < deadline and not list(out.glob("runs/*/log/schema.json")):
@@ -259,7 +269,9 @@ def test_sigterm_ends_a_sweep_like_ctrl_c_and_leaves_no_walk_running(tmp_path: P
     workers |= _children(driver.pid)
     time.sleep(1.0)
     driver.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
     _, err = driver.communicate(timeout=120)
+    assert time.monotonic() - t0 < parallel_runs._WORKER_GRACE_S, "the workers walked on"
     assert driver.returncode == 130, err
     assert "Traceback" not in err, err
     assert workers, "no worker process was seen"
