@@ -141,7 +141,12 @@ class AxisFrictionEstimator:
         """
         if amount <= 0.0 or self.f_c >= self.ceiling:
             return
-        f_c = min(self.f_c + amount, self.ceiling)
+        self.raise_to(min(self.f_c + amount, self.ceiling))
+
+    def raise_to(self, f_c: float) -> None:
+        r""":math:`\hat F_c` set to ``f_c``, above its value (the extensions' raises: the
+        recovery, a slip episode's correction); :math:`\hat F_s` rises with it where it is
+        lower, :math:`\hat F_{st}` and :math:`F_{suf}` follow Eqs. 60 and 57."""
         self.f_c = f_c
         if self.f_s < f_c:
             self.f_s = f_c

@@ -214,13 +214,7 @@ class FootSlipPredictor:
         episode.clear()
         est = self.axes[i]
         if target > est.f_c:
-            est.f_c = target
-            if est.f_s < target:
-                est.f_s = target
-            f_st = est.f_s - target
-            est.f_st = f_st if f_st > 0.0 else 0.0
-            f_suf = target - est.margin
-            est.f_suf = f_suf if f_suf > 0.0 else 0.0
+            est.raise_to(target)
 
     def _close_slips(self) -> None:
         """Apply Step 5 for slips still being collected (the foot left the floor)."""
