@@ -5,6 +5,7 @@ they share with the simulator."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,12 +31,14 @@ def standing(biped: RobotDescription) -> tuple[RobotModel, np.ndarray]:
     return model, np.array(d.standing_joint_positions)
 
 
-def _odometry(model: RobotModel) -> BaseStateEstimator:
+def _odometry(model: RobotModel, *, track_com: bool = True, **settings: Any) -> BaseStateEstimator:
+    """The odometry on the default attitude filter, from the origin, with ``settings``."""
     return BaseStateEstimator(
         model,
         AttitudeEstimator.from_config(AttitudeConfig()),
         initial_base_position_in_world=(0.0, 0.0, 0.0),
-        track_com=True,
+        track_com=track_com,
+        **settings,
     )
 
 
@@ -104,14 +107,7 @@ def test_the_stance_soles_bound_the_heading_drift_of_a_biased_gyro(
     gyro, accel = np.array([0.0, 0.0, bias]), np.array([0.0, 0.0, 9.81])
     loads, both, zeros = np.array([500.0, 500.0]), ("left", "right"), np.zeros(model.n_joints)
     estimators = {
-        t: BaseStateEstimator(
-            model,
-            AttitudeEstimator.from_config(AttitudeConfig()),
-            initial_base_position_in_world=(0.0, 0.0, 0.0),
-            dt=dt,
-            heading_time_constant=t,
-        )
-        for t in (0.0, tau)
+        t: _odometry(model, track_com=False, dt=dt, heading_time_constant=t) for t in (0.0, tau)
     }
     for _ in range(round(duration / dt)):
         for odo in estimators.values():
@@ -134,13 +130,7 @@ def test_the_heading_is_handed_from_sole_to_sole_not_re_read_from_the_gyro(
     own heading would add up to b tau per re-anchoring (11 mrad measured)."""
     model, q_stand = standing
     bias, tau, dt = 1e-3, 0.5, 0.001
-    odo = BaseStateEstimator(
-        model,
-        AttitudeEstimator.from_config(AttitudeConfig()),
-        initial_base_position_in_world=(0.0, 0.0, 0.0),
-        dt=dt,
-        heading_time_constant=tau,
-    )
+    odo = _odometry(model, track_com=False, dt=dt, heading_time_constant=tau)
     gyro, accel = np.array([0.0, 0.0, bias]), np.array([0.0, 0.0, 9.81])
     loads, zeros = np.array([500.0, 500.0]), np.zeros(model.n_joints)
     cycle = (("left", "right"), ("right",), ("left", "right"), ("left",))
@@ -166,13 +156,7 @@ def test_a_stuck_gyro_is_replaced_by_the_stance_kinematics(
     accel = np.array([0.0, 0.0, 9.81])
 
     def pitch_after(checks: SensorChecksConfig | None) -> float:
-        odo = BaseStateEstimator(
-            model,
-            AttitudeEstimator.from_config(AttitudeConfig()),
-            initial_base_position_in_world=(0.0, 0.0, 0.0),
-            dt=dt,
-            sensor_checks=checks,
-        )
+        odo = _odometry(model, track_com=False, dt=dt, sensor_checks=checks)
         stuck = np.array([0.0, 0.3, 0.0])
         for k in range(1000):  # to the end of the stuck interval
             t = k * dt
