@@ -133,9 +133,9 @@ class SensorGuard:
         against) or lost takes the median; an element that no sample has stays unseen. The
         first call then gates its sample against the seeded value.
         """
-        x = np.asarray(sample, dtype=np.float64)
         if not confirmations:
             return
+        x = np.asarray(sample, dtype=np.float64)
         samples = np.stack([x, *(np.asarray(c, dtype=np.float64) for c in confirmations)])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # an element lost in every sample

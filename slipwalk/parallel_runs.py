@@ -282,14 +282,15 @@ def _run_pool(
                         row = result_row(job.name, job.labels, None, f"{type(exc).__name__}: {exc}")
                     record(row)
                     submit_next()
-        except BaseException:
+        except KeyboardInterrupt:
             # Ctrl-C or SIGTERM: the workers were interrupted too (SIGINT); give their walks
             # time to write what they have, then end any worker that is still there (one
             # interrupted while it was starting up can leave the pool unable to shut down).
             pool.shutdown(wait=False, cancel_futures=True)
             _end_workers(_WORKER_GRACE_S)
             raise
-        pool.shutdown(wait=True)
+        finally:
+            pool.shutdown(wait=True)
 
 
 def _worker_signals() -> None:
