@@ -17,8 +17,11 @@ across the edge of a slippery patch, heel on the old floor, is asked about the n
 not about its heel. Either the foot holds, and the predictor's static estimate rises to that
 ratio, or it
 slips a little, the predictor's detector fires (section 4.1) and its Coulomb estimate drops
-to the floor's; the probe lets go at once and the reactions (tightened cones, slower steps)
-act before the new foot carries the robot alone.
+to the floor's; the probe lets go (at once, or after ``slip_hold_time`` at the level it had,
+so that the predictor's Step 5 reads the foot sliding under the pair: the detector confirms a
+slip ``detection_time`` after it starts, and a pair let go at that tick leaves Step 5 only the
+samples after it) and the reactions (tightened cones, slower steps) act before the new foot
+carries the robot alone.
 
 The probe starts once both feet have carried ``min_load`` for ``settle_time`` without a
 break (a sole that bounces as it lands reads a few newtons for a millisecond or two). A load
@@ -26,11 +29,22 @@ that drops below ``min_load`` while the pair is on lets it go (the double suppor
 ending); if the double support goes on, the probe waits for the loads to settle again and
 starts over, so that one bounce does not leave a new floor unasked for a whole step.
 
-The pair never takes the other foot beyond ``other_share`` of its own cone; while it probes,
-the new foot's cone in the QP is raised to ``cone_headroom * ratio`` if it was lower (the
-probe asks the floor, not the current estimate: after a slippery patch this is how a better
-floor is found again within a step). The probe needs nothing but the robot's own sensors: the
-ankle loads, and the predictor's detector.
+With ``other_limit = "cone"`` the pair never takes the other foot beyond ``other_share`` of
+its own cone; while it probes, the new foot's cone in the QP is raised to
+``cone_headroom * ratio`` if it was lower (the probe asks the floor, not the current
+estimate: after a slippery patch this is how a better floor is found again within a step).
+On one low floor that bound is what limits the probe: there the feet share the load about
+evenly in double support (the ZMP stays near the CoM's path), so the pair asks the new foot
+little more than ``other_share`` times the other foot's estimate, never the floor's limit.
+With ``other_limit = "new_foot"`` the other foot's ratio under the pair is bounded by
+``other_share * ratio`` instead, and its cone is opened to ``cone_headroom`` times that
+while the pair is on: a pair asks each foot its magnitude over that foot's load, so while
+the new foot carries the smaller load it is asked more than the other and, on one floor,
+slips first; on a floor worse than the other foot's it slips sooner still. Only a new foot
+on a better floor than the other's (the way off a patch) leaves the other foot to give
+first; that slip too is in double support, and the pair lets go at once (outcome
+``"cut"``). The probe needs nothing but the robot's own sensors: the ankle loads, and the
+predictor's detector.
 """
 
 from __future__ import annotations
@@ -51,7 +65,7 @@ __all__ = ["FrictionProbe", "ProbeOutcome", "ProbeRecord"]
 logger = logging.getLogger(__name__)
 
 ProbeOutcome = Literal["held", "slipped", "cut"]
-_Phase = Literal["idle", "wait", "rise", "hold", "fall", "done"]
+_Phase = Literal["idle", "wait", "rise", "hold", "fall", "slip_hold", "done"]
 
 
 class _Detection(Protocol):
@@ -121,8 +135,8 @@ class FrictionProbe:
 
     @property
     def active(self) -> bool:
-        """The pair is on (rising, held or falling)."""
-        return self._phase in ("rise", "hold", "fall")
+        """The pair is on (rising, held, falling, or held on after a slip)."""
+        return self._phase in ("rise", "hold", "fall", "slip_hold")
 
     @property
     def foot(self) -> str:
@@ -179,8 +193,22 @@ class FrictionProbe:
             self._phase, self._t_phase, self._t_start = "rise", t, t
             self._ratio_reached = 0.0
             self._level_reached = 0.0
-        elif estimates[foot].slip_detected:  # let go at once: the slip is cheap if short
+        elif self._phase == "slip_hold":  # the pair stays at its level, then lets go
+            if not loaded or t - self._t_phase >= cfg.slip_hold_time - 1e-9:
+                self._phase = "done"
+                self.internal_force = None
+                return None
+        elif estimates[foot].slip_detected:  # let go: the slip is cheap if short
             self._finish(t, "slipped")
+            if cfg.slip_hold_time <= 0.0:
+                self._phase = "done"
+                self.internal_force = None
+                return None
+            self._phase, self._t_phase = "slip_hold", t
+        elif cfg.other_limit == "new_foot" and estimates[other].slip_detected:
+            # The other foot, asked beyond its estimate, found its floor first: let go at
+            # once; the new foot's floor was not the one that gave.
+            self._finish(t, "cut")
             self._phase = "done"
             self.internal_force = None
             return None
@@ -210,7 +238,12 @@ class FrictionProbe:
                 self._t_land, self._retry = t, False
                 self.internal_force = None
                 return None
-        full = min(self.ratio * max(load_new, 0.0), cfg.other_share * mu[other] * load_other)
+        if cfg.other_limit == "new_foot":
+            other_ratio = cfg.other_share * self.ratio
+            mu[other] = max(mu[other], cfg.cone_headroom * other_ratio)
+        else:
+            other_ratio = cfg.other_share * mu[other]
+        full = min(self.ratio * max(load_new, 0.0), other_ratio * load_other)
         magnitude = self._level * max(full, 0.0)
         if self._phase in ("rise", "hold"):
             self._ratio_reached = max(self._ratio_reached, magnitude / max(load_new, 1e-9))

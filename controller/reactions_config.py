@@ -37,6 +37,7 @@ __all__ = [
     "PlanCheckConfig",
     "PlanCheckWindow",
     "ProbeConfig",
+    "ProbeOtherLimit",
     "ProbeRatioSource",
     "ProbeSlipReaction",
     "ReactionsConfig",
@@ -49,6 +50,7 @@ __all__ = [
 PlanCheckWindow = Literal["after_lead_time", "whole_horizon"]
 ProbeSlipReaction = Literal["attack", "slowest", "slowest_on_a_new_floor"]
 ProbeRatioSource = Literal["fixed", "plan"]
+ProbeOtherLimit = Literal["cone", "new_foot"]
 
 
 @config_section
@@ -371,11 +373,21 @@ class ProbeConfig:
         doc="the full ratio is held this long before the foot counts as holding",
         ge=0.0,
     )
+    other_limit: ProbeOtherLimit = setting(
+        "cone",
+        unit="-",
+        doc='what bounds the pair on the other foot: "cone" (its ratio <= other_share * '
+        'its mu_QP, the estimate); "new_foot" (its ratio <= other_share * the new foot\'s, '
+        "and its cone in the QP opened to cone_headroom * that ratio while the pair is on: "
+        "on one floor the new foot, asked more, slips first, so the pair can ask more than "
+        "the estimate of either foot)",
+    )
     other_share: float = setting(
         0.5,
         unit="1",
         doc="the pair never takes the other foot beyond this share of its own cone "
-        "(its ratio <= other_share * mu_QP)",
+        '(other_limit = "cone": its ratio <= other_share * mu_QP) or of the new foot\'s '
+        'ratio ("new_foot")',
         gt=0.0,
         le=1.0,
     )
@@ -393,6 +405,14 @@ class ProbeConfig:
         doc="while it probes, the new foot's cone in the QP is at least cone_headroom * ratio "
         "(the floor is asked, not the estimate)",
         ge=1.0,
+    )
+    slip_hold_time: float = setting(
+        0.0,
+        unit="s",
+        doc="after a detected slip the pair stays at its level this long before it lets go, "
+        "so that the predictor's Step 5 reads the foot sliding under it, at the floor's "
+        "friction, not the force left once the pair has gone (0: it lets go at once)",
+        ge=0.0,
     )
     slip_min_level: float = setting(
         0.0,

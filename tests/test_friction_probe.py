@@ -76,6 +76,25 @@ def test_a_detected_slip_ends_the_probe_at_once() -> None:
     assert 0.0 < record.ratio_reached < CFG.ratio
 
 
+def test_after_a_slip_the_pair_stays_at_its_level_for_the_slip_hold_time() -> None:
+    cfg = replace(CFG, slip_hold_time=0.005)
+    probe = FrictionProbe(cfg)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    ticks = run(probe, 100, 0.002, ("left", "right"), (500.0, 400.0), slip_at=0.045)
+    t = np.array([x[0] for x in ticks])
+    mag = np.array([x[1] for x in ticks])
+    before = mag[np.searchsorted(t, 0.045 - 1e-9) - 1]
+    assert before > 0.0
+    # From the detection until slip_hold_time later the pair keeps the level it had (the
+    # loads do not change here, so the same force), then it lets go at once.
+    held = (t >= 0.045 - 1e-12) & (t < 0.045 + cfg.slip_hold_time - 1e-9)
+    assert held.sum() == 5
+    np.testing.assert_allclose(mag[held], before)
+    assert np.all(mag[t >= 0.045 + cfg.slip_hold_time - 1e-9] == 0.0)
+    (record,) = probe.records
+    assert record.outcome == "slipped"
+
+
 def test_the_other_foot_is_never_asked_beyond_its_share_of_its_cone() -> None:
     cfg = replace(CFG, other_share=0.5)
     probe = FrictionProbe(cfg)
@@ -85,6 +104,57 @@ def test_the_other_foot_is_never_asked_beyond_its_share_of_its_cone() -> None:
     ticks = run(probe, 100, 0.002, ("left", "right"), (160.0, 900.0))
     assert max(x[1] for x in ticks) == pytest.approx(64.0)
     assert probe.records[0].ratio_reached == pytest.approx(64.0 / 900.0)
+
+
+def test_with_the_new_foot_limit_the_other_foot_is_asked_a_share_of_the_new_foots_ratio() -> None:
+    cfg = replace(CFG, other_limit="new_foot", other_share=0.5)
+    # The other foot's estimate (left, mu 0.8 in run()) plays no part: 0.05 gives the same.
+    for mu_other in (0.8, 0.05):
+        probe = FrictionProbe(cfg)
+        run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+        mags, mus_other = [], []
+        for k in range(100):
+            t = 0.002 + k * DT
+            mu = {"left": mu_other, "right": 0.05}
+            det = {"left": Det(), "right": Det()}
+            pair = probe.update(t, ("left", "right"), np.array([600.0, 400.0]), det, mu)
+            mags.append(0.0 if pair is None else pair[1])
+            mus_other.append((probe.active, mu["left"]))
+        # The new foot (400 N) would take 0.2 * 400 = 80 N; the other (600 N) may carry a
+        # ratio of 0.5 * 0.2, 60 N, whatever its estimate.
+        assert max(mags) == pytest.approx(min(0.2 * 400.0, 0.5 * 0.2 * 600.0))
+        # While the probe acts, the other foot's cone is opened to cone_headroom times the
+        # ratio it may be asked, and never lowered.
+        for on, m in mus_other:
+            expected = max(mu_other, cfg.cone_headroom * 0.5 * 0.2) if on else mu_other
+            assert m == pytest.approx(expected)
+
+
+def test_with_the_new_foot_limit_a_slip_of_the_other_foot_lets_go_at_once() -> None:
+    cfg = replace(CFG, other_limit="new_foot")
+    probe = FrictionProbe(cfg)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    mags = []
+    for k in range(100):
+        t = 0.002 + k * DT
+        det = {"left": Det(t >= 0.045 - 1e-12), "right": Det()}
+        mu = {"left": 0.8, "right": 0.05}
+        pair = probe.update(t, ("left", "right"), np.array([500.0, 400.0]), det, mu)
+        mags.append((t, 0.0 if pair is None else pair[1]))
+    assert max(m for t, m in mags if t < 0.045 - 1e-9) > 0.0
+    assert all(m == 0.0 for t, m in mags if t >= 0.045 - 1e-12)
+    (record,) = probe.records
+    assert record.outcome == "cut"
+    # Under the cone limit the same slip of the other foot is not the probe's business.
+    probe = FrictionProbe(CFG)
+    run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
+    for k in range(100):
+        t = 0.002 + k * DT
+        det = {"left": Det(t >= 0.045 - 1e-12), "right": Det()}
+        probe.update(
+            t, ("left", "right"), np.array([500.0, 400.0]), det, {"left": 0.8, "right": 0.05}
+        )
+    assert [r.outcome for r in probe.records] == ["held"]
 
 
 def test_no_probe_without_a_landing_or_below_the_load() -> None:
