@@ -36,14 +36,14 @@ estimate: after a slippery patch this is how a better floor is found again withi
 On one low floor that bound is what limits the probe: there the feet share the load about
 evenly in double support (the ZMP stays near the CoM's path), so the pair asks the new foot
 little more than ``other_share`` times the other foot's estimate, never the floor's limit.
-With ``other_limit = "new_foot"`` the other foot's ratio under the pair is bounded by
-``other_share * ratio`` instead, and its cone is opened to ``cone_headroom`` times that
-while the pair is on: a pair asks each foot its magnitude over that foot's load, so while
-the new foot carries the smaller load it is asked more than the other and, on one floor,
-slips first; on a floor worse than the other foot's it slips sooner still. Only a new foot
-on a better floor than the other's (the way off a patch) leaves the other foot to give
-first; that slip too is in double support, and the pair lets go at once (outcome
-``"cut"``). The probe needs nothing but the robot's own sensors: the ankle loads, and the
+With ``other_limit = "new_foot"`` the other foot's ratio under the pair is bounded by the
+larger of that and ``other_share * ratio``, and its cone is opened to ``cone_headroom *
+other_share * ratio`` while the pair is on: a pair asks each foot its magnitude over that
+foot's load, so while the new foot carries the smaller load it is asked more than the other
+and, on one floor, slips first; on a floor worse than the other foot's it slips sooner
+still. Only a new foot on a better floor than the other's (the way off a patch) leaves the
+other foot to give first; that slip too is in double support, and the pair lets go at once
+(outcome ``"cut"``). The probe needs nothing but the robot's own sensors: the ankle loads, and the
 predictor's detector.
 """
 
@@ -238,11 +238,10 @@ class FrictionProbe:
                 self._t_land, self._retry = t, False
                 self.internal_force = None
                 return None
+        other_ratio = cfg.other_share * mu[other]
         if cfg.other_limit == "new_foot":
-            other_ratio = cfg.other_share * self.ratio
-            mu[other] = max(mu[other], cfg.cone_headroom * other_ratio)
-        else:
-            other_ratio = cfg.other_share * mu[other]
+            mu[other] = max(mu[other], cfg.cone_headroom * cfg.other_share * self.ratio)
+            other_ratio = max(other_ratio, cfg.other_share * self.ratio)
         full = min(self.ratio * max(load_new, 0.0), other_ratio * load_other)
         magnitude = self._level * max(full, 0.0)
         if self._phase in ("rise", "hold"):

@@ -377,10 +377,11 @@ class ProbeConfig:
         "cone",
         unit="-",
         doc='what bounds the pair on the other foot: "cone" (its ratio <= other_share * '
-        'its mu_QP, the estimate); "new_foot" (its ratio <= other_share * the new foot\'s, '
-        "and its cone in the QP opened to cone_headroom * that ratio while the pair is on: "
-        "on one floor the new foot, asked more, slips first, so the pair can ask more than "
-        "the estimate of either foot)",
+        'its mu_QP, the estimate); "new_foot" (its ratio <= other_share * the larger of '
+        "its mu_QP and the ratio the new foot is asked, its cone in the QP opened to "
+        "cone_headroom * other_share * ratio while the pair is on: on one floor the new "
+        "foot, asked more, slips first, so the pair can ask more than the estimate of "
+        "either foot)",
     )
     other_share: float = setting(
         0.5,

@@ -108,7 +108,8 @@ def test_the_other_foot_is_never_asked_beyond_its_share_of_its_cone() -> None:
 
 def test_with_the_new_foot_limit_the_other_foot_is_asked_a_share_of_the_new_foots_ratio() -> None:
     cfg = replace(CFG, other_limit="new_foot", other_share=0.5)
-    # The other foot's estimate (left, mu 0.8 in run()) plays no part: 0.05 gives the same.
+    # The other foot is asked at most other_share times the larger of its estimate and the
+    # new foot's ratio: on a low estimate (0.05) the ratio's bound, on 0.8 its own.
     for mu_other in (0.8, 0.05):
         probe = FrictionProbe(cfg)
         run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
@@ -121,8 +122,9 @@ def test_with_the_new_foot_limit_the_other_foot_is_asked_a_share_of_the_new_foot
             mags.append(0.0 if pair is None else pair[1])
             mus_other.append((probe.active, mu["left"]))
         # The new foot (400 N) would take 0.2 * 400 = 80 N; the other (600 N) may carry a
-        # ratio of 0.5 * 0.2, 60 N, whatever its estimate.
-        assert max(mags) == pytest.approx(min(0.2 * 400.0, 0.5 * 0.2 * 600.0))
+        # ratio of 0.5 * max(mu_other, 0.2): 240 N on 0.8, 60 N on 0.05.
+        bound = 0.5 * max(mu_other, 0.2) * 600.0
+        assert max(mags) == pytest.approx(min(0.2 * 400.0, bound))
         # While the probe acts, the other foot's cone is opened to cone_headroom times the
         # ratio it may be asked, and never lowered.
         for on, m in mus_other:
