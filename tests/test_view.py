@@ -343,7 +343,7 @@ def _screenshot(page: Path, shot: Path, profile: Path, timeout: float = 45.0) ->
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         _, err = proc.communicate()
-        err = f"(killed after {timeout:g} s) {err}"
+        err = f"{err} (killed after {timeout:g} s)"
     return str(err)
 
 
@@ -360,7 +360,7 @@ def test_view_html_renders_robot_and_floor_in_chromium(
         pytest.skip(f"{CHROMIUM} is not installed (Debian: apt-get install -y chromium)")
     shot = tmp_path / "view.png"
     stderr = ""
-    for attempt in range(2):  # headless Chromium hangs now and then on a loaded machine
+    for attempt in range(3):  # headless Chromium hangs now and then (twice in a row seen)
         shot.unlink(missing_ok=True)
         stderr = _screenshot(page, shot, tmp_path / f"chromium-profile-{attempt}")
         if shot.is_file():
