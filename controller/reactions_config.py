@@ -387,8 +387,8 @@ class ProbeConfig:
         0.5,
         unit="1",
         doc="the pair never takes the other foot beyond this share of its own cone "
-        '(other_limit = "cone": its ratio <= other_share * mu_QP) or of the new foot\'s '
-        'ratio ("new_foot")',
+        '(other_limit = "cone": its ratio <= other_share * mu_QP) or of the larger of its '
+        'cone and the ratio the new foot is asked ("new_foot")',
         gt=0.0,
         le=1.0,
     )

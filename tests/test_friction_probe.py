@@ -20,15 +20,32 @@ class Det:
     slip_detected: bool = False
 
 
-def run(probe: FrictionProbe, ticks: int, t0: float, stance, loads, slip_at=None):
-    """Tick the probe; returns the times, magnitudes and the new foot's mu per tick."""
+def run(
+    probe: FrictionProbe,
+    ticks: int,
+    t0: float,
+    stance,
+    loads,
+    slip_at=None,
+    *,
+    mu_left: float = 0.8,
+    left_slip_at=None,
+):
+    """Tick the probe (the right foot lands on 0.05, the left stands on ``mu_left``; each
+    foot's detector fires from its ``*slip_at`` on); returns per tick the time, the pair's
+    magnitude, the right foot's mu, the pair, whether the probe acts and the left foot's mu."""
     out = []
     for k in range(ticks):
         t = t0 + k * DT
-        det = {"left": Det(), "right": Det(slip_at is not None and t >= slip_at - 1e-12)}
-        mu = {"left": 0.8, "right": 0.05}
+        det = {
+            "left": Det(left_slip_at is not None and t >= left_slip_at - 1e-12),
+            "right": Det(slip_at is not None and t >= slip_at - 1e-12),
+        }
+        mu = {"left": mu_left, "right": 0.05}
         pair = probe.update(t, stance, np.asarray(loads, dtype=float), det, mu)
-        out.append((t, 0.0 if pair is None else pair[1], mu["right"], pair))
+        out.append(
+            (t, 0.0 if pair is None else pair[1], mu["right"], pair, probe.active, mu["left"])
+        )
     return out
 
 
@@ -52,7 +69,7 @@ def test_a_new_foot_is_pushed_to_the_ratio_then_released() -> None:
     assert np.all(mag[t > end + 2 * DT] == 0.0)
     assert all(x[3] is None or x[3][0] == "right" for x in ticks)
     # The couple follows the same level: cop_shift times the smaller of the two loads.
-    for _, m, _, pair in ticks:
+    for _, m, _, pair, *_ in ticks:
         if pair is not None:
             level = m / (CFG.ratio * 400.0)
             assert pair[2] == pytest.approx(level * CFG.cop_shift * 400.0)
@@ -112,15 +129,10 @@ def test_with_the_new_foot_limit_the_other_foot_is_asked_a_share_of_the_new_foot
     # new foot's ratio: on a low estimate (0.05) the ratio's bound, on 0.8 its own.
     for mu_other in (0.8, 0.05):
         probe = FrictionProbe(cfg)
-        run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
-        mags, mus_other = [], []
-        for k in range(100):
-            t = 0.002 + k * DT
-            mu = {"left": mu_other, "right": 0.05}
-            det = {"left": Det(), "right": Det()}
-            pair = probe.update(t, ("left", "right"), np.array([600.0, 400.0]), det, mu)
-            mags.append(0.0 if pair is None else pair[1])
-            mus_other.append((probe.active, mu["left"]))
+        run(probe, 2, 0.0, ("left",), (1000.0, 0.0), mu_left=mu_other)
+        ticks = run(probe, 100, 0.002, ("left", "right"), (600.0, 400.0), mu_left=mu_other)
+        mags = [x[1] for x in ticks]
+        mus_other = [(x[4], x[5]) for x in ticks]
         # The new foot (400 N) would take 0.2 * 400 = 80 N; the other (600 N) may carry a
         # ratio of 0.5 * max(mu_other, 0.2): 240 N on 0.8, 60 N on 0.05.
         bound = 0.5 * max(mu_other, 0.2) * 600.0
@@ -136,13 +148,8 @@ def test_with_the_new_foot_limit_a_slip_of_the_other_foot_lets_go_at_once() -> N
     cfg = replace(CFG, other_limit="new_foot")
     probe = FrictionProbe(cfg)
     run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
-    mags = []
-    for k in range(100):
-        t = 0.002 + k * DT
-        det = {"left": Det(t >= 0.045 - 1e-12), "right": Det()}
-        mu = {"left": 0.8, "right": 0.05}
-        pair = probe.update(t, ("left", "right"), np.array([500.0, 400.0]), det, mu)
-        mags.append((t, 0.0 if pair is None else pair[1]))
+    ticks = run(probe, 100, 0.002, ("left", "right"), (500.0, 400.0), left_slip_at=0.045)
+    mags = [(x[0], x[1]) for x in ticks]
     assert max(m for t, m in mags if t < 0.045 - 1e-9) > 0.0
     assert all(m == 0.0 for t, m in mags if t >= 0.045 - 1e-12)
     (record,) = probe.records
@@ -150,12 +157,7 @@ def test_with_the_new_foot_limit_a_slip_of_the_other_foot_lets_go_at_once() -> N
     # Under the cone limit the same slip of the other foot is not the probe's business.
     probe = FrictionProbe(CFG)
     run(probe, 2, 0.0, ("left",), (1000.0, 0.0))
-    for k in range(100):
-        t = 0.002 + k * DT
-        det = {"left": Det(t >= 0.045 - 1e-12), "right": Det()}
-        probe.update(
-            t, ("left", "right"), np.array([500.0, 400.0]), det, {"left": 0.8, "right": 0.05}
-        )
+    run(probe, 100, 0.002, ("left", "right"), (500.0, 400.0), left_slip_at=0.045)
     assert [r.outcome for r in probe.records] == ["held"]
 
 
