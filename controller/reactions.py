@@ -116,6 +116,7 @@ class SlipReactions:
         self.slip_reactions = 0
         self.stops = 0
         self.plan_checks = 0
+        self.plan_check_seconds: list[float] = []  # wall time of each check (s)
         self._was_slipping = {foot: False for foot in FOOT_NAMES}
         self._last_check_t = -math.inf
         self._last_check_mu = mu_nominal
@@ -238,7 +239,13 @@ class SlipReactions:
         moved = abs(mu_low - self._last_check_mu) > cfg.check_mu_change
         # A probe that slipped has just measured the new floor, while the other foot still
         # holds the robot: check the plan against it now, not check_interval later.
-        if touchdown or probe_slipped or (moved and t - self._last_check_t >= cfg.check_interval):
+        since_check = t - self._last_check_t
+        recheck = (
+            cfg.recheck_interval > 0.0
+            and self.governor.ceiling < 1.0
+            and since_check >= cfg.recheck_interval
+        )
+        if touchdown or probe_slipped or recheck or (moved and since_check >= cfg.check_interval):
             self._check(t, estimates, stance)
         if touchdown and self.probe is not None and cfg.probe.ratio_source == "plan":
             self._ask_for_the_coming_single_support(t)
@@ -340,6 +347,7 @@ class SlipReactions:
         mu_low = self._floor_estimate(estimates, stance)
         verdict = check.ensure(mu_low)
         self.plan_checks += 1
+        self.plan_check_seconds.append(verdict.compute_time)
         self._last_check_t = t
         self._last_check_mu = mu_low
         if verdict.action == "stop":

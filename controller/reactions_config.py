@@ -483,6 +483,16 @@ class ReactionsConfig:
     check_mu_change: float = setting(
         0.02, unit="1", doc="change of the lowest estimate that triggers a plan check", ge=0.0
     )
+    recheck_interval: float = setting(
+        0.0,
+        unit="s",
+        doc="while the plan check holds the gait below the nominal one (its ceiling under 1), "
+        "it runs again this long after the last check, to take the faster gait as soon as the "
+        "plan's frozen part no longer forbids it (a gait that has just slowed down needs "
+        "friction to speed up again, and at a touch-down the faster candidates can fail for "
+        "that alone); 0: only at touch-downs, probe slips and changes of the estimate",
+        ge=0.0,
+    )
     check_feet: Literal["stance", "both"] = setting(
         "stance",
         unit="-",

@@ -43,6 +43,16 @@ class FrictionPrior:
     margin: float = setting(
         5.0, unit="N or 1", doc="safety margin F_ms: F_suf = F_c - F_ms (Eqs. 57, 61)", ge=0.0
     )
+    margin_share: float = setting(
+        1.0,
+        unit="1",
+        doc="extension: the safety margin is at most this share of the estimate, F_suf = F_c - "
+        "min(F_ms, margin_share F_c): the tends-to-slip band F_suf < |F_t| < F_c (Eq. 51) is "
+        "no wider than that share of F_c where F_c is low (1: the paper's F_suf = max(F_c - "
+        "F_ms, 0))",
+        ge=0.0,
+        le=1.0,
+    )
 
     def _check(self) -> None:
         if self.margin > self.coulomb:
@@ -169,6 +179,25 @@ class EstimatorConfig:
         "sole catching as it stops; 0: no episodes",
         ge=0.0,
     )
+    slip_min_duration: float = setting(
+        0.0,
+        unit="s",
+        doc='extension, with slip_statistic "median" or "quantile": a detected slip (or, with '
+        "slip_merge_time, a slip episode) shorter than this takes no Step 5: the flag is "
+        "raised at once, but the estimate waits for the sole to slide; a sole that rocks or "
+        "rings under an impact fires the accelerometer for a few ms without sliding, and its "
+        "force reads below the floor's; 0: every detected slip (the paper)",
+        ge=0.0,
+    )
+    slip_episode_measures: bool = setting(
+        False,
+        unit="-",
+        doc="extension, with slip_merge_time > 0: when a slip episode ends, F_c is set to the "
+        "statistic of all its samples, above F_c before the episode too: a sliding sole is on "
+        "its limit surface, so its friction measures the floor, where Eq. 58's minimum keeps "
+        "the lowest slide for ever and F_c can rise again only by Eq. 56 (false: never above "
+        "F_c before the episode)",
+    )
     slip_quantile: float = setting(
         0.5,
         unit="1",
@@ -242,6 +271,19 @@ class EstimatorConfig:
     )
 
     def _check(self) -> None:
+        if self.slip_min_duration > 0.0 and self.slip_statistic == "min":
+            raise FieldError(
+                "slip_min_duration",
+                self.slip_min_duration,
+                '0 with slip_statistic = "min" (Step 5 then runs on every detected sample, '
+                'before a slip has a duration; "median" or "quantile" take one per slip)',
+            )
+        if self.slip_episode_measures and self.slip_merge_time <= 0.0:
+            raise FieldError(
+                "slip_episode_measures",
+                self.slip_episode_measures,
+                "false with slip_merge_time = 0 (it acts at the end of a slip episode)",
+            )
         if self.torsion_radius > 0.0 and self.axes != "norm":
             raise FieldError(
                 "torsion_radius",

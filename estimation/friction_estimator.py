@@ -75,17 +75,27 @@ class AxisFrictionEstimator:
         f_st: :math:`\hat F_{st}`, Stribeck friction estimate, :math:`\ge 0`.
         f_suf: :math:`F_{suf}`, sufficient friction, :math:`\ge 0`.
         margin: :math:`F_{ms}`, the safety margin.
+        margin_share: The margin's cap as a share of :math:`\hat F_c` (extension; 1: none).
     """
 
-    __slots__ = ("ceiling", "f_c", "f_s", "f_st", "f_suf", "margin")
+    __slots__ = ("ceiling", "f_c", "f_s", "f_st", "f_suf", "margin", "margin_share")
 
     def __init__(self, prior: FrictionPrior) -> None:
         self.margin = prior.margin
+        self.margin_share = prior.margin_share
         self.ceiling = max(prior.coulomb, prior.static)
         self.f_c = prior.coulomb
         self.f_s = prior.static
         self.f_st = prior.stribeck
-        self.f_suf = max(prior.coulomb - prior.margin, 0.0)
+        self.f_suf = self._sufficient(prior.coulomb)
+
+    def _sufficient(self, f_c: float) -> float:
+        r""":math:`F_{suf} = \hat F_c - \min(F_{ms}, s \hat F_c)` (Eqs. 57, 61), ``s`` the
+        margin_share; with ``s = 1``, the paper's :math:`\max(\hat F_c - F_{ms}, 0)`."""
+        cap = self.margin_share * f_c
+        m = self.margin if self.margin < cap else cap
+        f_suf = f_c - m
+        return f_suf if f_suf > 0.0 else 0.0
 
     def reset(self, prior: FrictionPrior) -> None:
         """Step 1 again: back to the initial values."""
@@ -108,8 +118,7 @@ class AxisFrictionEstimator:
             f_c = abs(a - self.f_st)
         self.f_s = f_s
         self.f_c = f_c
-        f_suf = f_c - self.margin
-        self.f_suf = f_suf if f_suf > 0.0 else 0.0
+        self.f_suf = self._sufficient(f_c)
 
     def update_slipping(self, f_f: float) -> None:
         r"""Step 5, the foot slipping; :math:`F_f` is the friction force (Eq. 5 or measured).
@@ -125,8 +134,7 @@ class AxisFrictionEstimator:
         f_st = self.f_s - f_c
         self.f_st = f_st if f_st > 0.0 else 0.0
         self.f_c = f_c
-        f_suf = f_c - self.margin
-        self.f_suf = f_suf if f_suf > 0.0 else 0.0
+        self.f_suf = self._sufficient(f_c)
 
     def recover(self, amount: float) -> None:
         r"""Extension (not in the paper): raise :math:`\hat F_c` by ``amount``, up to the prior.
@@ -152,5 +160,4 @@ class AxisFrictionEstimator:
             self.f_s = f_c
         f_st = self.f_s - f_c
         self.f_st = f_st if f_st > 0.0 else 0.0
-        f_suf = f_c - self.margin
-        self.f_suf = f_suf if f_suf > 0.0 else 0.0
+        self.f_suf = self._sufficient(f_c)

@@ -104,9 +104,12 @@ class KernelParams(NamedTuple):
     static_reset: bool
     sticking_at_rest: bool
     merge_samples: int  # slip_merge_time in samples
+    episode_measures: bool  # slip_episode_measures
+    min_slip_samples: int  # slip_min_duration in samples, 0: every slip
     recovery_per_sample: float  # N or 1 per sample, 0: no recovery
     recovery_delay_samples: int
     margin: float  # F_ms, N or 1
+    margin_share: float  # the margin's cap as a share of F_c, 1: none
     ceiling: float  # the recovery's ceiling, N or 1
 
 
@@ -193,8 +196,17 @@ _jit = _njit()
 
 
 @_jit
+def _sufficient(f_c: float, margin: float, share: float) -> float:
+    """AxisFrictionEstimator._sufficient: F_suf = F_c - min(F_ms, share F_c) (Eqs. 57, 61)."""
+    cap = share * f_c
+    m = margin if margin < cap else cap
+    f_suf = f_c - m
+    return f_suf if f_suf > 0.0 else 0.0
+
+
+@_jit
 def _sticking(
-    f_c: float, f_s: float, f_st: float, margin: float, f_f: float
+    f_c: float, f_s: float, f_st: float, margin: float, share: float, f_f: float
 ) -> tuple[float, float, float]:
     """AxisFrictionEstimator.update_sticking (Step 4, Eqs. 53-57): (F_c, F_s, F_suf)."""
     a = f_f if f_f >= 0.0 else -f_f
@@ -202,13 +214,18 @@ def _sticking(
     f_c = f_s if f_s < f_c else f_c
     if a > f_c + f_st:
         f_c = abs(a - f_st)
-    f_suf = f_c - margin
-    return f_c, f_s, f_suf if f_suf > 0.0 else 0.0
+    return f_c, f_s, _sufficient(f_c, margin, share)
 
 
 @_jit
 def _slipped(
-    f_c: float, f_s: float, stance_peak: float, margin: float, static_reset: bool, f_f: float
+    f_c: float,
+    f_s: float,
+    stance_peak: float,
+    margin: float,
+    share: float,
+    static_reset: bool,
+    f_f: float,
 ) -> tuple[float, float, float, float]:
     """FootSlipPredictor._slipped: AxisFrictionEstimator.update_slipping (Step 5,
     Eqs. 58-61), then the extension static_reset_on_slip: (F_c, F_s, F_st, F_suf)."""
@@ -216,8 +233,7 @@ def _slipped(
     f_c = a if a < f_c else f_c
     f_st = f_s - f_c
     f_st = f_st if f_st > 0.0 else 0.0
-    f_suf = f_c - margin
-    f_suf = f_suf if f_suf > 0.0 else 0.0
+    f_suf = _sufficient(f_c, margin, share)
     if static_reset:
         f_s = stance_peak if stance_peak > f_c else f_c  # max(f_c, stance_peak)
         f_st = f_s - f_c
@@ -227,7 +243,14 @@ def _slipped(
 
 @_jit
 def _recovered(
-    f_c: float, f_s: float, f_st: float, f_suf: float, margin: float, ceiling: float, amount: float
+    f_c: float,
+    f_s: float,
+    f_st: float,
+    f_suf: float,
+    margin: float,
+    share: float,
+    ceiling: float,
+    amount: float,
 ) -> tuple[float, float, float, float]:
     """AxisFrictionEstimator.recover(amount): (F_c, F_s, F_st, F_suf)."""
     if amount <= 0.0 or f_c >= ceiling:
@@ -237,8 +260,7 @@ def _recovered(
     if f_s < f_c:
         f_s = f_c
     f_st = f_s - f_c
-    f_suf = f_c - margin
-    return f_c, f_s, f_st if f_st > 0.0 else 0.0, f_suf if f_suf > 0.0 else 0.0
+    return f_c, f_s, f_st if f_st > 0.0 else 0.0, _sufficient(f_c, margin, share)
 
 
 @_jit
@@ -271,8 +293,13 @@ def _slip_statistic(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -
 @_jit
 def _close_episode(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -> None:
     """FootSlipPredictor._close_episode: F_c raised to the episode's statistic where its runs
-    took it lower, never above F_c before it; empty the episode."""
-    target = min(s.episode_f_c[i], _statistic(p, s.episode_buffer[i], s.episode_length[i], mags))
+    took it lower, never above F_c before it (unless episode_measures); empty the episode."""
+    if s.episode_length[i] < p.min_slip_samples:  # slip_min_duration: not a slide
+        s.episode_length[i] = 0
+        return
+    target = _statistic(p, s.episode_buffer[i], s.episode_length[i], mags)
+    if not p.episode_measures:
+        target = min(s.episode_f_c[i], target)
     s.episode_length[i] = 0
     if target > s.f_c[i]:
         s.f_c[i] = target
@@ -280,18 +307,27 @@ def _close_episode(p: KernelParams, s: KernelState, i: int, mags: FloatArray) ->
             s.f_s[i] = target
         f_st = s.f_s[i] - target
         s.f_st[i] = f_st if f_st > 0.0 else 0.0
-        f_suf = target - p.margin
-        s.f_suf[i] = f_suf if f_suf > 0.0 else 0.0
+        s.f_suf[i] = _sufficient(target, p.margin, p.margin_share)
+    elif p.min_slip_samples > 0 and target < s.f_c[i]:
+        # slip_min_duration: the episode's short runs took no Step 5; it does now
+        s.f_c[i], s.f_s[i], s.f_st[i], s.f_suf[i] = _slipped(
+            s.f_c[i], s.f_s[i], s.stance_peak[i], p.margin, p.margin_share, p.static_reset, target
+        )
 
 
 @_jit
 def _close_slip(p: KernelParams, s: KernelState, i: int, mags: FloatArray) -> None:
-    """Step 5 once for axis i's buffered slip, with its statistic; empty the buffer."""
+    """Step 5 once for axis i's buffered slip, with its statistic (none for a slip shorter
+    than min_slip_samples); empty the buffer."""
+    if s.slip_length[i] < p.min_slip_samples:
+        s.slip_length[i] = 0
+        return
     s.f_c[i], s.f_s[i], s.f_st[i], s.f_suf[i] = _slipped(
         s.f_c[i],
         s.f_s[i],
         s.stance_peak[i],
         p.margin,
+        p.margin_share,
         p.static_reset,
         _slip_statistic(p, s, i, mags),
     )
@@ -441,7 +477,13 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                                 _close_episode(p, s, i, mags)
                         else:
                             s.f_c[i], s.f_s[i], s.f_st[i], s.f_suf[i] = _slipped(
-                                s.f_c[i], s.f_s[i], s.stance_peak[i], p.margin, p.static_reset, f_f
+                                s.f_c[i],
+                                s.f_s[i],
+                                s.stance_peak[i],
+                                p.margin,
+                                p.margin_share,
+                                p.static_reset,
+                                f_f,
                             )
                     else:
                         if s.slip_length[i] > 0:  # a slip just ended: Step 5 once
@@ -453,7 +495,7 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                         if p.sticking_at_rest and (r0 if i == 0 else r1):
                             continue  # sticking_at_rest: an impact, not a sticking sample
                         s.f_c[i], s.f_s[i], s.f_suf[i] = _sticking(
-                            s.f_c[i], s.f_s[i], s.f_st[i], p.margin, f_t
+                            s.f_c[i], s.f_s[i], s.f_st[i], p.margin, p.margin_share, f_t
                         )
                         a = f_t if f_t >= 0.0 else -f_t
                         if a > s.stance_peak[i]:
@@ -477,6 +519,7 @@ def _advance(p: KernelParams, x: KernelSignals, s: KernelState, out: KernelTrace
                                 s.f_st[i],
                                 s.f_suf[i],
                                 p.margin,
+                                p.margin_share,
                                 p.ceiling,
                                 p.recovery_per_sample,
                             )

@@ -111,11 +111,13 @@ class FootSlipPredictor:
         "_det_samples",
         "_detector_accel",
         "_episode_f_c",
+        "_episode_measures",
         "_episodes",
         "_fz_min",
         "_hold_samples",
         "_m_f",
         "_merge_samples",
+        "_min_slip_samples",
         "_norm",
         "_per_slip",
         "_quantile",
@@ -178,6 +180,8 @@ class FootSlipPredictor:
         # slip_merge_time: each axis's open slip episode (its friction samples, F_c before it)
         # and the samples since its last detection; 0 samples: no episodes.
         self._merge_samples = round(config.slip_merge_time / config.sample_period)
+        self._episode_measures = config.slip_episode_measures
+        self._min_slip_samples = round(config.slip_min_duration / config.sample_period)
         self._episodes: list[list[float]] = [[] for _ in self.axis_names]
         self._episode_f_c = [0.0] * len(self.axis_names)
         self._slip_gaps = [0] * len(self.axis_names)
@@ -208,20 +212,36 @@ class FootSlipPredictor:
         """The extension slip_merge_time, at the end of axis i's slip episode: Step 5 over the
         whole episode, as a correction. Each run of detections has already lowered F_c to its
         own statistic, and Eq. 58 kept the lowest; F_c is raised to the episode's statistic
-        where the runs took it lower, never above F_c before the episode."""
+        where the runs took it lower, never above F_c before the episode (with
+        slip_episode_measures: to the episode's statistic, whatever F_c was before it)."""
         episode = self._episodes[i]
-        target = min(self._episode_f_c[i], self._statistic(episode))
+        if len(episode) < self._min_slip_samples:  # slip_min_duration: not a slide
+            episode.clear()
+            return
+        target = self._statistic(episode)
+        if not self._episode_measures:
+            target = min(self._episode_f_c[i], target)
         episode.clear()
         est = self.axes[i]
         if target > est.f_c:
             est.raise_to(target)
+        elif self._min_slip_samples and target < est.f_c:
+            # slip_min_duration: the episode's short runs took no Step 5; it does now
+            self._slipped(i, target)
+
+    def _close_slip(self, i: int) -> None:
+        """Step 5 once for axis i's buffered slip, with its statistic (none for a slip
+        shorter than slip_min_duration); empty the buffer."""
+        buffer = self._slip_buffers[i]
+        if len(buffer) >= self._min_slip_samples:
+            self._slipped(i, self._statistic(buffer))
+        buffer.clear()
 
     def _close_slips(self) -> None:
         """Apply Step 5 for slips still being collected (the foot left the floor)."""
         for i, buffer in enumerate(self._slip_buffers):
             if buffer:
-                self._slipped(i, self._statistic(buffer))
-                buffer.clear()
+                self._close_slip(i)
             if self._episodes[i]:
                 self._close_episode(i)
 
@@ -373,8 +393,7 @@ class FootSlipPredictor:
                         self._slip_gaps[i] = 0
                     buffer.append(f_f)
                     if len(buffer) >= _MAX_SLIP_SAMPLES:
-                        self._slipped(i, self._statistic(buffer))
-                        buffer.clear()
+                        self._close_slip(i)
                     if self._merge_samples and len(self._episodes[i]) >= _MAX_SLIP_SAMPLES:
                         self._close_episode(i)
                 else:
@@ -382,8 +401,7 @@ class FootSlipPredictor:
             else:
                 buffer = self._slip_buffers[i]
                 if buffer:  # a slip just ended: Step 5 once, with its median friction
-                    self._slipped(i, self._statistic(buffer))
-                    buffer.clear()
+                    self._close_slip(i)
                 if self._episodes[i]:
                     gaps = self._slip_gaps
                     gaps[i] += 1
@@ -516,9 +534,12 @@ class FootSlipPredictor:
             static_reset=bool(self._static_reset),
             sticking_at_rest=bool(self._sticking_at_rest),
             merge_samples=self._merge_samples,
+            episode_measures=bool(self._episode_measures),
+            min_slip_samples=self._min_slip_samples,
             recovery_per_sample=float(self._recovery),
             recovery_delay_samples=self._recovery_delay_samples,
             margin=float(est.margin),
+            margin_share=float(est.margin_share),
             ceiling=float(est.ceiling),
         )
 

@@ -509,6 +509,9 @@ def run_walk(
                 "plan_checks": 0 if reactions is None else reactions.plan_checks,
                 "plan_stops": 0 if reactions is None else reactions.stops,
             }
+            check_ms = [] if reactions is None else [1e3 * s for s in reactions.plan_check_seconds]
+            counts["plan_check_ms_median"] = float(np.median(check_ms)) if check_ms else None
+            counts["plan_check_ms_max"] = max(check_ms) if check_ms else None
             invalid = loop.stack.invalid_samples()
             counts["invalid_samples"] = invalid
             counts["invalid_samples_total"] = int(sum(invalid.values()))

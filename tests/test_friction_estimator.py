@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from slipwalk.core.errors import FieldError
 from slipwalk.estimation.config import EstimatorConfig, FrictionPrior
 from slipwalk.estimation.friction_estimator import AxisFrictionEstimator, SlipState, classify
 from slipwalk.estimation.slip_predictor import FootSlipPredictor, predict_batch
@@ -643,11 +644,17 @@ def test_slip_merge_time_takes_one_statistic_over_a_flickering_slip(
     assert p.axes[0].f_suf == pytest.approx(expected - 0.02)
 
 
-def test_a_slip_episode_never_raises_f_c_above_its_value_before_the_slip() -> None:
+@pytest.mark.parametrize(("measures", "expected"), [(False, 0.1), (True, 0.3)])
+def test_a_slip_episode_raises_f_c_above_its_value_before_the_slip_only_if_it_measures(
+    measures: bool, expected: float
+) -> None:
     """An episode whose median (0.3) lies above the estimate it started from (0.1, from an
-    earlier slip) ends at that 0.1, not at 0.3 (its last run had taken F_c to 0.09): a slip
-    is never evidence of more friction than was believed before it."""
-    cfg = _walking_config(slip_statistic="median", slip_merge_time=0.02)
+    earlier slip; its last run had taken F_c to 0.09). By default it ends at that 0.1: Eq.
+    58 never takes F_c up. With slip_episode_measures it ends at the episode's 0.3: a sole
+    that slides is on its limit surface, and the friction it carries is the floor's."""
+    cfg = _walking_config(
+        slip_statistic="median", slip_merge_time=0.02, slip_episode_measures=measures
+    )
     p = FootSlipPredictor(cfg)
     a = 2.0
     for _ in range(10):  # an earlier slip at 0.1, its own episode
@@ -662,4 +669,81 @@ def test_a_slip_episode_never_raises_f_c_above_its_value_before_the_slip() -> No
             p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
     for _ in range(30):
         p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
-    assert p.axes[0].f_c == pytest.approx(0.1)
+    assert p.axes[0].f_c == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(("min_duration", "expected"), [(0.0, 0.05), (0.005, 0.08)])
+def test_slip_min_duration_keeps_a_blip_of_the_detector_out_of_step_5(
+    min_duration: float, expected: float
+) -> None:
+    """A foot measured at 0.08 by a 20 ms slide, then a blip of the detector: 3 detected
+    samples reading 0.05 (a sole that rings, not one that slides). Step 5 takes the blip to
+    0.05 (Eq. 58); with slip_min_duration = 5 ms it takes none, and F_c stays the slide's."""
+    cfg = _walking_config(slip_statistic="median", slip_min_duration=min_duration)
+    p = FootSlipPredictor(cfg)
+    a = 2.0  # m/s^2, above the detector's threshold
+    for ratio, n in ((0.08, 20), (0.05, 3)):
+        for _ in range(n):
+            p.update(ratio * 1000.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+            assert p.slip_detected  # the flag is raised at once either way
+        for _ in range(10):
+            p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(expected)
+
+
+def test_slip_min_duration_takes_an_episode_of_short_runs_as_one_slide() -> None:
+    """A slide at 0.06 under an estimate of 0.08 whose detector flickers in runs of 3 samples
+    (each shorter than the 5 ms slip_min_duration), 4 ms apart: no run takes Step 5, the
+    episode (12 samples) does when it ends, with its median."""
+    cfg = _walking_config(slip_statistic="median", slip_min_duration=0.005, slip_merge_time=0.02)
+    p = FootSlipPredictor(cfg)
+    a = 2.0
+    for _ in range(20):  # a slide measures 0.08
+        p.update(80.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+    for _ in range(30):
+        p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.08)
+    for _ in range(4):
+        for _ in range(3):
+            p.update(60.0 + cfg.foot_mass * a, 0.0, 1000.0, a, 0.0)
+        for _ in range(4):
+            p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+        assert p.axes[0].f_c == pytest.approx(0.08)  # no run alone is a slide
+    for _ in range(30):
+        p.update(30.0, 0.0, 1000.0, 0.0, 0.0)
+    assert p.axes[0].f_c == pytest.approx(0.06)
+
+
+@pytest.mark.parametrize(
+    ("settings", "key"),
+    [
+        ({"slip_min_duration": 0.005}, "slip_min_duration"),  # with slip_statistic = "min"
+        ({"slip_episode_measures": True, "slip_statistic": "median"}, "slip_episode_measures"),
+    ],
+)
+def test_the_slip_extensions_refuse_what_they_cannot_act_on(
+    settings: dict[str, Any], key: str
+) -> None:
+    with pytest.raises(FieldError) as caught:
+        EstimatorConfig(**settings)
+    assert caught.value.key == key
+
+
+@pytest.mark.parametrize(("f_c", "f_suf"), [(0.8, 0.78), (0.3, 0.285), (0.08, 0.076)])
+def test_margin_share_caps_the_tends_to_slip_band_at_a_share_of_the_estimate(
+    f_c: float, f_suf: float
+) -> None:
+    """F_suf = F_c - min(F_ms, share F_c) (Eqs. 57, 61 with the cap): with F_ms = 0.02 and a
+    share of 0.05 the band is the paper's 0.02 where 5 % of F_c is more, and 5 % of F_c
+    below F_c = 0.4; a sample at 0.07 under F_c = 0.08 then no longer tends to slip."""
+    prior = FrictionPrior(coulomb=f_c, static=f_c, stribeck=0.0, margin=0.02, margin_share=0.05)
+    est = AxisFrictionEstimator(prior)
+    assert est.f_suf == pytest.approx(f_suf)
+    est.update_sticking(0.5 * f_c)  # Eq. 57 keeps it
+    assert est.f_suf == pytest.approx(f_suf)
+    est.update_slipping(f_c)  # and Eq. 61
+    assert est.f_suf == pytest.approx(f_suf)
+    if f_c == 0.08:
+        assert classify(0.07, est.f_c, est.f_suf, False) == SlipState.NO_SLIP
+        paper = AxisFrictionEstimator(replace(prior, margin_share=1.0))
+        assert classify(0.07, paper.f_c, paper.f_suf, False) == SlipState.TENDS_TO_SLIP

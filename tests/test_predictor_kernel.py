@@ -77,6 +77,29 @@ CONFIGS: dict[str, EstimatorConfig] = {
     "min_normal_force": EstimatorConfig(min_normal_force=-5.0),
     "sticking_at_rest": EstimatorConfig(sticking_at_rest=True, detection_time=0.005),
     "merge": EstimatorConfig(slip_statistic="median", slip_merge_time=0.02),
+    "merge_measures": EstimatorConfig(
+        axes="norm", slip_statistic="median", slip_merge_time=0.02, slip_episode_measures=True
+    ),
+    "margin_share": EstimatorConfig(
+        axes="norm",
+        domain="coefficient",
+        coefficient=FrictionPrior(
+            coulomb=0.8, static=0.8, stribeck=0.0, margin=0.02, margin_share=0.05
+        ),
+        slip_statistic="median",
+        recovery_rate=0.1,
+        recovery_delay=0.03,
+    ),
+    "min_duration": EstimatorConfig(slip_statistic="median", slip_min_duration=0.003),
+    "min_duration_merge": EstimatorConfig(
+        axes="norm",
+        slip_statistic="quantile",
+        slip_quantile=0.75,
+        slip_min_duration=0.004,
+        slip_merge_time=0.01,
+        slip_episode_measures=True,
+        static_reset_on_slip=True,
+    ),
     "merge_norm_static_reset": EstimatorConfig(
         axes="norm", slip_statistic="median", slip_merge_time=0.05, static_reset_on_slip=True
     ),

@@ -133,6 +133,21 @@ def test_a_low_estimate_caps_the_level_through_the_plan_check() -> None:
     assert reactions.governor.ceiling < 1.0
 
 
+def test_the_plan_check_runs_again_at_recheck_interval_only_while_it_holds_the_gait_back() -> None:
+    """With a steady estimate (no change to trigger a check), recheck_interval runs the check
+    every 0.1 s while its ceiling is under 1 (0.1 under both feet), and not at all beyond the
+    touch-downs while the nominal gait passes (0.8)."""
+    counts = {}
+    for mu in (0.1, 0.8):
+        for interval in (0.0, 0.1):
+            reactions, pattern = make(recheck_interval=interval)
+            for k in range(3000):
+                step(reactions, pattern, k * DT, {f: est(0, False, mu) for f in ("left", "right")})
+            counts[mu, interval] = reactions.plan_checks
+    assert counts[0.1, 0.1] >= counts[0.1, 0.0] + 20  # about 3 s / 0.1 s while slowed
+    assert counts[0.8, 0.1] == counts[0.8, 0.0]  # the nominal gait passes: no recheck
+
+
 def test_the_plan_check_can_take_the_swing_foots_estimate_too() -> None:
     """A low estimate (0.1) on the foot that swings first, 0.8 on the other: with check_feet
     = "stance" the checks of its single support see only the stance foot's 0.8, and the walk
